@@ -1,0 +1,141 @@
+"""decompose(): the one place that chains the stages of the paper."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import __version__
+from .articulation import articulation, weighted_rigidity
+from .clustering import cluster
+from .energy import arap_hessian, arap_operators
+from .errors import InputError
+from .modes import compute_modes
+from .neighborhood import KINDS, neighborhood
+from .result import Decomposition
+from .rigid_fit import fit_data
+from .shape import Shape, as_shape, prepare
+
+__all__ = ["decompose", "face_labels_from_vertices"]
+
+log = logging.getLogger(__name__)
+
+
+def face_labels_from_vertices(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Each face's part: the label two or three of its vertices share, else its first vertex's."""
+    lf = labels[faces]
+    out = lf[:, 0].copy()
+    m12 = lf[:, 1] == lf[:, 2]
+    out[m12] = lf[m12, 1]
+    return out
+
+
+def _lengths(points: np.ndarray, W: sp.spmatrix) -> sp.csr_matrix:
+    c = sp.coo_matrix(W)
+    d = np.linalg.norm(points[c.row] - points[c.col], axis=1)
+    return sp.csr_matrix((np.maximum(d, 1e-300), (c.row, c.col)), shape=W.shape)
+
+
+def decompose(
+    shape,
+    *,
+    n_modes: int = 100,
+    n_parts: int | None = None,
+    max_parts: int = 20,
+    neighborhood_kind: str = "auto",
+    radius: float | None = None,
+    k: int = 10,
+    max_points: int = 20000,
+    backend: str = "auto",
+    rng=0,
+) -> Decomposition:
+    """Decompose a shape into near-rigid parts (Sections 4-5 of the paper).
+
+    Parameters
+    ----------
+    shape : Shape, path or (N, 3) array
+    n_modes : int, default=100
+        Non-trivial modes used (``N_t``).
+    n_parts : int or None, default=None
+        Part count; ``None`` picks it at the peak curvature of the error curve.
+    max_parts : int, default=20
+        Largest count tried when ``n_parts`` is None.
+    neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"
+    radius : float or None, default=None
+        Ball radius for ``"radius"`` (default from the point spacing).
+    k : int, default=10
+        Neighbour count for ``"knn"``.
+    max_points : int, default=20000
+        Larger inputs are analysed on a well-spread subsample of about this size.
+    backend : {"auto", "cholmod", "splu"}, default="auto"
+        Sparse factorization of the eigensolver.
+    rng : int or numpy.random.Generator, default=0
+
+    Returns
+    -------
+    Decomposition
+    """
+    t_start = time.perf_counter()
+    shape = as_shape(shape)
+    if neighborhood_kind not in KINDS:
+        raise InputError(f"unknown neighborhood kind {neighborhood_kind!r}; choose one of {', '.join(KINDS)}")
+    if not isinstance(max_parts, (int, np.integer)) or max_parts < 2:
+        raise InputError(f"`max_parts` must be an integer >= 2, got {max_parts!r}")
+    seed = rng if isinstance(rng, (int, np.integer)) else None
+    rng = np.random.default_rng(rng)
+    timings = {}
+
+    t = time.perf_counter()
+    prep = prepare(shape, max_points=max_points)
+    for note in prep.notes:
+        log.info("input: %s", note)
+    W = neighborhood(prep.points, prep.faces, kind=neighborhood_kind, radius=radius, k=k)
+    ops = arap_operators(prep.points, W)
+    H = arap_hessian(prep.points, W, ops=ops)
+    timings["hessian"] = time.perf_counter() - t
+    log.info("hessian: %d points, %d nonzeros, %.2f s", len(prep.points), H.nnz, timings["hessian"])
+
+    log.info("modes: computing %d eigenmodes ...", n_modes)
+    modes = compute_modes(H, n_modes, points=prep.points, rng=rng, backend=backend)
+    timings["modes"] = modes.seconds
+
+    t = time.perf_counter()
+    a, E = articulation(ops, modes.vectors)
+    rig = weighted_rigidity(E, a)
+    data = fit_data(prep.points, modes.vectors, a)
+    cl = cluster(data, rig, W, _lengths(prep.points, W), n_parts=n_parts, max_parts=max_parts)
+    timings["clustering"] = time.perf_counter() - t
+    log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
+
+    labels = cl.labels[prep.vertex_map]
+    flabels = face_labels_from_vertices(shape.faces, labels) if shape.faces is not None else None
+    timings["total"] = time.perf_counter() - t_start
+    params = {
+        "n_modes": int(modes.n_modes),
+        "n_parts": n_parts,
+        "max_parts": max_parts,
+        "neighborhood": neighborhood_kind,
+        "radius": radius,
+        "k": k,
+        "max_points": max_points,
+        "backend": modes.backend,
+        "seed": seed,
+        "version": __version__,
+    }
+    return Decomposition(
+        shape=shape,
+        labels=labels,
+        face_labels=flabels,
+        n_parts=cl.n_parts,
+        prepared=prep,
+        point_labels=cl.labels,
+        modes=modes,
+        articulation=a,
+        rigidity=rig,
+        clustering=cl,
+        parameters=params,
+        timings=timings,
+    )

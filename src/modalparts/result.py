@@ -1,0 +1,66 @@
+"""Result types of the pipeline (frozen dataclasses)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .clustering import Clustering
+from .modes import Modes
+from .shape import Prepared, Shape
+
+__all__ = ["Decomposition"]
+
+
+@dataclass(frozen=True, eq=False)
+class Decomposition:
+    """A decomposition of a shape into near-rigid parts.
+
+    Attributes
+    ----------
+    shape : Shape
+        The input, as given.
+    labels : (N,) int64
+        Part of every input vertex, ``0..n_parts-1``.
+    face_labels : (F,) int64 or None
+        Part of every input face (the majority of its vertices' parts).
+    n_parts : int
+    prepared : Prepared
+        The analysis domain (cleaned, possibly subsampled points).
+    point_labels : (n,) int64
+        Part of every analysis point.
+    modes : Modes
+    articulation : (K,) float64
+        Eq. 10 weights of the modes.
+    rigidity : (n,) float64
+        Weighted local rigidity error ``E_i(U)`` of every analysis point (Fig. 3).
+    clustering : Clustering
+        Seeds, the error curve and its curvature (Fig. 4).
+    parameters : dict
+    timings : dict
+        Seconds per stage: ``modes``, ``clustering``, ``total`` and more.
+    """
+
+    shape: Shape
+    labels: np.ndarray
+    face_labels: np.ndarray | None
+    n_parts: int
+    prepared: Prepared
+    point_labels: np.ndarray
+    modes: Modes
+    articulation: np.ndarray
+    rigidity: np.ndarray
+    clustering: Clustering
+    parameters: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def error_curve(self) -> dict:
+        """The Fig. 4 curve: part counts, ``max_i l_i(U)`` and its log-curvature."""
+        c = self.clustering
+        return {
+            "counts": c.counts.tolist(),
+            "max_error": c.max_error.tolist(),
+            "curvature": [None if np.isnan(v) else float(v) for v in c.curvature],
+        }

@@ -1,0 +1,117 @@
+"""Linearized rigid fits per part and local approximation errors (Sec. 5.2, Eq. 12).
+
+A part's linearized rigid motion for a field u is ``T(p) = p + cbar + c x p``
+with ``(cbar, c)`` minimizing ``sum_{i in P} |cbar + c x p_i - u_i|^2``. With
+``A_i = [I, -[p_i]x]`` (3x6) and ``x = (cbar, c)`` this is a least-squares
+problem whose 6x6 normal matrix ``sum_i A_i^T A_i`` depends only on the part,
+not on the field: it is formed once per part and shared by all K modes.
+
+The errors ``l_ij(U) = sum_k a_k |A_i x_jk - u_ik|^2`` (Eq. 11-12) for every
+point i and every part j are expanded as
+
+    sum_k a_k x_jk^T Q_i x_jk - 2 sum_k a_k (A_i^T u_ik) . x_jk + sum_k a_k |u_ik|^2
+
+with ``Q_i = A_i^T A_i``: two matrix products, (N, 36) x (36, J) and
+(N, 6K) x (6K, J), instead of an (N, J, K, 3) array.
+
+Points are expressed in normalized coordinates (centred, unit diagonal)
+before fitting; the span of the rigid motions, hence every error, is the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["FitData", "fit_data", "fit_parts", "local_errors", "assigned_errors"]
+
+
+@dataclass(frozen=True, eq=False)
+class FitData:
+    """Per-point quantities shared by all fits of one set of fields.
+
+    Attributes
+    ----------
+    Q : (N, 36)  ``A_i^T A_i`` flattened.
+    Rk : (N, 6, K)  ``A_i^T u_ik``.
+    unorm : (N,)  ``sum_k a_k |u_ik|^2``.
+    a : (K,)
+    P : (N, 3) normalized points.
+    U : (N, 3, K) fields.
+    """
+
+    Q: np.ndarray
+    Rk: np.ndarray
+    unorm: np.ndarray
+    a: np.ndarray
+    P: np.ndarray
+    U: np.ndarray
+
+
+def _cross(p):
+    z = np.zeros(len(p))
+    return np.stack(
+        [np.stack([z, -p[:, 2], p[:, 1]], 1), np.stack([p[:, 2], z, -p[:, 0]], 1), np.stack([-p[:, 1], p[:, 0], z], 1)],
+        1,
+    )
+
+
+def fit_data(points: np.ndarray, U: np.ndarray, a: np.ndarray) -> FitData:
+    """Precompute :class:`FitData` for `points` (N, 3), fields `U` (3N, K), weights `a` (K,)."""
+    points = np.asarray(points, dtype=np.float64)
+    n = len(points)
+    U = np.asarray(U, dtype=np.float64).reshape(n, 3, -1)
+    a = np.asarray(a, dtype=np.float64)
+    c = points.mean(axis=0)
+    s = np.linalg.norm(np.ptp(points, axis=0)) or 1.0
+    P = (points - c) / s
+    X = _cross(P)  # [p]x
+    A = np.concatenate([np.broadcast_to(np.eye(3), (n, 3, 3)), -X], axis=2)  # (n, 3, 6)
+    Q = np.einsum("nai,naj->nij", A, A).reshape(n, 36)
+    Rk = np.einsum("nai,nak->nik", A, U)  # (n, 6, K)
+    unorm = np.einsum("nak,nak,k->n", U, U, a)
+    return FitData(Q, Rk, unorm, a, P, U)
+
+
+def _indicator(labels: np.ndarray, n_parts: int, mask: np.ndarray | None = None) -> sp.csr_matrix:
+    n = len(labels)
+    ok = labels >= 0 if mask is None else (labels >= 0) & mask
+    idx = np.flatnonzero(ok)
+    return sp.csr_matrix((np.ones(len(idx)), (labels[idx], idx)), shape=(n_parts, n))
+
+
+def fit_parts(data: FitData, labels: np.ndarray, n_parts: int, *, mask: np.ndarray | None = None) -> np.ndarray:
+    """Least-squares linearized rigid motions ``x_jk = (cbar, c)`` of every part
+    for every field: ``(J, 6, K)``. Points with label -1 (or outside `mask`) are ignored."""
+    S = _indicator(labels, n_parts, mask)
+    N = (S @ data.Q).reshape(n_parts, 6, 6)
+    K = data.Rk.shape[2]
+    rhs = (S @ data.Rk.reshape(len(labels), 6 * K)).reshape(n_parts, 6, K)
+    # a tiny ridge keeps parts of one or two points (or collinear ones) solvable
+    tr = np.trace(N, axis1=1, axis2=2)
+    N = N + (1e-9 * np.maximum(tr, 1e-12))[:, None, None] * np.eye(6)
+    return np.linalg.solve(N, rhs)
+
+
+def local_errors(data: FitData, X: np.ndarray) -> np.ndarray:
+    """``l_ij(U)`` (Eq. 11-12) of every point i against every part j: ``(N, J)``."""
+    J, _, K = X.shape
+    Xa = X * data.a  # (J, 6, K)
+    M = np.einsum("jik,jlk->jil", Xa, X).reshape(J, 36)
+    term1 = data.Q @ M.T
+    term2 = data.Rk.reshape(len(data.Q), 6 * K) @ Xa.reshape(J, 6 * K).T
+    return np.maximum(term1 - 2.0 * term2 + data.unorm[:, None], 0.0)
+
+
+def assigned_errors(data: FitData, X: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """``l_i,label(i)(U)`` computed directly (no expansion), for points with a label."""
+    out = np.zeros(len(labels))
+    ok = labels >= 0
+    x = X[labels[ok]]  # (n, 6, K)
+    P = data.P[ok]
+    A_x = x[:, :3, :] + np.cross(x[:, 3:, :], P[:, :, None], axis=1)
+    diff = A_x - data.U[ok]
+    out[ok] = np.einsum("nak,nak,k->n", diff, diff, data.a)
+    return out

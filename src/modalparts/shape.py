@@ -1,0 +1,425 @@
+"""Input shapes: loading, validation, cleanup and subsampling.
+
+A :class:`Shape` is what the user gave us, indexed exactly like the input
+file.  The analysis runs on a cleaned (and, for large inputs, subsampled)
+copy; :func:`prepare` builds it together with the map that carries results
+back to every input vertex, so every output stays indexed like the input.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+from .errors import InputError
+
+__all__ = [
+    "Shape",
+    "Prepared",
+    "load",
+    "as_shape",
+    "mesh_edges",
+    "prepare",
+    "MESH_FORMATS",
+    "POINT_FORMATS",
+]
+
+log = logging.getLogger(__name__)
+
+MESH_FORMATS = (".obj", ".off", ".ply", ".stl", ".gltf", ".glb")
+POINT_FORMATS = (".ply", ".xyz", ".pts", ".txt", ".npy")
+MIN_POINTS = 10
+
+
+@dataclass(frozen=True, eq=False)
+class Shape:
+    """A triangle mesh or a point cloud, indexed like its input file.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        Vertex or point positions.
+    faces : (F, 3) int64 or None
+        Triangles (vertex indices) of a mesh; ``None`` for a point cloud.
+    name : str, default="shape"
+        A label for logs and outputs (the file stem when loaded).
+    """
+
+    points: np.ndarray
+    faces: np.ndarray | None = None
+    name: str = "shape"
+
+    def __post_init__(self):
+        points, faces = _validate(self.points, self.faces)
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "faces", faces)
+
+    @property
+    def is_mesh(self) -> bool:
+        """True when the shape has faces."""
+        return self.faces is not None
+
+    @property
+    def diagonal(self) -> float:
+        """Length of the bounding-box diagonal."""
+        return float(np.linalg.norm(np.ptp(self.points, axis=0)))
+
+
+def _validate(points, faces):
+    try:
+        points = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"`points` must be numeric, got {exc}") from None
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"`points` should have shape (N, 3), shape is {points.shape}")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        raise InputError(
+            f"{int(bad.sum())} of {len(points)} points have NaN or infinite coordinates "
+            f"(first at index {int(np.flatnonzero(bad)[0])})"
+        )
+    if len(points) < MIN_POINTS:
+        raise InputError(f"too few points: {len(points)}, at least {MIN_POINTS} are needed")
+    if faces is not None:
+        faces = np.asarray(faces)
+        if faces.size == 0:
+            faces = None
+        else:
+            if faces.ndim != 2 or faces.shape[1] != 3:
+                raise InputError(f"`faces` should have shape (F, 3), shape is {faces.shape}")
+            if not np.issubdtype(faces.dtype, np.integer):
+                raise InputError(f"`faces` must hold integers, dtype is {faces.dtype}")
+            faces = faces.astype(np.int64)
+            if faces.min() < 0 or faces.max() >= len(points):
+                raise InputError(
+                    f"`faces` index vertices outside 0..{len(points) - 1} "
+                    f"(min {faces.min()}, max {faces.max()})"
+                )
+    return np.ascontiguousarray(points), faces
+
+
+def as_shape(obj) -> Shape:
+    """Return `obj` as a :class:`Shape` (a Shape, a path, or an (N, 3) array)."""
+    if isinstance(obj, Shape):
+        return obj
+    if isinstance(obj, (str, Path)):
+        return load(obj)
+    return Shape(np.asarray(obj))
+
+
+def load(path) -> Shape:
+    """Read a mesh or a point cloud from disk.
+
+    Meshes: OBJ, OFF, PLY, STL, glTF/GLB (through trimesh, with the file's
+    vertex order kept). Point clouds: PLY without faces, XYZ / PTS / TXT text
+    (the first three columns of each row), NPY ``(N, 3)``.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Shape
+
+    Raises
+    ------
+    InputError
+        The file is missing, of an unknown format, unreadable, or holds
+        invalid geometry.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"no such file: {path}")
+    if path.is_dir():
+        raise InputError(f"expected a file, got a directory: {path}")
+    suffix = path.suffix.lower()
+    known = sorted(set(MESH_FORMATS) | set(POINT_FORMATS))
+    if suffix not in known:
+        raise InputError(
+            f"unknown format {suffix or '(no suffix)'!r} of {path.name}; "
+            f"supported: {', '.join(known)}"
+        )
+    try:
+        if suffix == ".npy":
+            points, faces = np.load(path, allow_pickle=False), None
+        elif suffix in (".xyz", ".pts", ".txt"):
+            points, faces = _load_text_points(path), None
+        else:
+            points, faces = _load_trimesh(path, suffix)
+    except InputError:
+        raise
+    except Exception as exc:  # a parser's own error: report it in one line
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(f"cannot read {path.name}: {msg}") from None
+    return Shape(points, faces, name=path.stem)
+
+
+def _load_text_points(path: Path) -> np.ndarray:
+    rows = []
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        for lineno, line in enumerate(fh, 1):
+            parts = line.replace(",", " ").split()
+            if not parts or parts[0].startswith("#"):
+                continue
+            if len(parts) < 3:
+                if not rows and len(parts) == 1:
+                    continue  # a .pts header with the point count
+                raise InputError(f"{path.name}, line {lineno}: expected x y z, got {line.strip()!r}")
+            try:
+                rows.append([float(v) for v in parts[:3]])
+            except ValueError:
+                raise InputError(
+                    f"{path.name}, line {lineno}: not a number in {line.strip()!r}"
+                ) from None
+    if not rows:
+        raise InputError(f"{path.name} holds no points")
+    return np.array(rows)
+
+
+def _load_trimesh(path: Path, suffix: str):
+    import trimesh
+
+    obj = trimesh.load(path, process=False, maintain_order=True)
+    if isinstance(obj, trimesh.Scene):
+        geoms = [g for g in obj.dump() if hasattr(g, "vertices")]
+        if not geoms:
+            raise InputError(f"{path.name} holds no geometry")
+        meshes = [g for g in geoms if isinstance(g, trimesh.Trimesh)]
+        obj = trimesh.util.concatenate(meshes) if meshes else geoms[0]
+    vertices = np.asarray(obj.vertices)
+    faces = getattr(obj, "faces", None)
+    if faces is not None and len(faces) == 0:
+        faces = None
+    if len(vertices) == 0:
+        raise InputError(f"{path.name} holds no vertices")
+    return vertices, faces
+
+
+def mesh_edges(faces: np.ndarray) -> np.ndarray:
+    """Unique undirected edges ``(E, 2)`` (``i < j``) of a triangle list."""
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    e = e[e[:, 0] != e[:, 1]]
+    return np.unique(e, axis=0)
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """The analysis domain derived from an input shape.
+
+    Attributes
+    ----------
+    points : (n, 3) float64
+        Analysis points (cleaned, possibly subsampled).
+    faces : (f, 3) int64 or None
+        Triangles over the analysis points (the cleaned input faces, or the
+        dual triangles of the geodesic Voronoi cells of a subsample).
+    vertex_map : (N,) int64
+        For every input vertex the analysis point it takes its results from.
+    subsampled : bool
+        Whether the analysis points are a subsample.
+    notes : list of str
+        What the cleanup did, for the summary.
+    """
+
+    points: np.ndarray
+    faces: np.ndarray | None
+    vertex_map: np.ndarray
+    subsampled: bool
+    notes: list = field(default_factory=list)
+
+
+def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.01) -> Prepared:
+    """Clean `shape` and reduce it to at most about `max_points` analysis points.
+
+    Cleanup: duplicate vertices are merged, degenerate faces dropped, vertices
+    in no face and connected pieces with less than `min_component` of the
+    points are left out of the analysis (they take the result of their
+    nearest analysed point). A larger input is analysed on a well-spread
+    subsample: for meshes the cells of a geodesic Voronoi partition of the
+    surface (so the mesh's connectivity, not the Euclidean distance, decides
+    which samples are neighbours), for point clouds a voxel-grid sample.
+
+    Parameters
+    ----------
+    shape : Shape
+    max_points : int, default=20000
+        Cap on the number of analysis points.
+    min_component : float, default=0.01
+        Pieces of the surface (mesh components) smaller than this fraction of
+        the vertices are not analysed on their own.
+
+    Returns
+    -------
+    Prepared
+    """
+    if not isinstance(max_points, (int, np.integer)) or max_points < 100:
+        raise InputError(f"`max_points` must be an integer >= 100, got {max_points!r}")
+    points = shape.points
+    n_in = len(points)
+    notes = []
+    # merge duplicates: quantize at 1e-9 of the diagonal, unique rows
+    scale = max(shape.diagonal, 1e-300)
+    if shape.diagonal <= 0:
+        raise InputError("degenerate geometry: all points coincide")
+    keys = np.round((points - points.min(0)) / (scale * 1e-9)).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    order = np.argsort(first)  # keep the file order of the first occurrences
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    merged_of_input = rank[inverse]
+    upoints = points[first[order]]
+    if len(upoints) < n_in:
+        notes.append(f"merged {n_in - len(upoints)} duplicate vertices")
+    if len(upoints) < MIN_POINTS:
+        raise InputError(f"too few distinct points: {len(upoints)}, at least {MIN_POINTS} are needed")
+
+    faces = None
+    if shape.faces is not None:
+        f = merged_of_input[shape.faces]
+        ok = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])
+        tri = upoints[f]
+        area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        ok &= area2 > 1e-14 * scale**2
+        if (~ok).sum():
+            notes.append(f"dropped {int((~ok).sum())} degenerate faces")
+        faces = f[ok]
+        if len(faces) == 0:
+            raise InputError("degenerate geometry: every face has zero area")
+
+    # analysed vertices: referenced by faces and in large enough components
+    keep = np.ones(len(upoints), bool)
+    if faces is not None:
+        used = np.zeros(len(upoints), bool)
+        used[faces.ravel()] = True
+        if (~used).sum():
+            notes.append(f"{int((~used).sum())} vertices in no face: labelled by nearest point")
+        keep &= used
+        edges = mesh_edges(faces)
+        n_comp, comp = _components(len(upoints), edges)
+        if n_comp > 1:
+            sizes = np.bincount(comp[keep], minlength=n_comp)
+            small = sizes < max(min_component * keep.sum(), MIN_POINTS)
+            if small.all():
+                small[np.argmax(sizes)] = False
+            dropped = small[comp] & keep
+            if dropped.any():
+                notes.append(
+                    f"{int(small.sum() - (sizes == 0).sum())} small pieces "
+                    f"({int(dropped.sum())} vertices) labelled by nearest point"
+                )
+            keep &= ~dropped
+    if keep.sum() < MIN_POINTS:
+        raise InputError(f"too few usable points: {int(keep.sum())}, at least {MIN_POINTS} are needed")
+
+    kept_idx = np.flatnonzero(keep)
+    new_of_merged = np.full(len(upoints), -1, np.int64)
+    new_of_merged[kept_idx] = np.arange(len(kept_idx))
+    apoints = upoints[kept_idx]
+    afaces = None
+    if faces is not None:
+        fk = new_of_merged[faces]
+        afaces = fk[(fk >= 0).all(axis=1)]
+
+    subsampled = False
+    if len(apoints) > max_points:
+        subsampled = True
+        if afaces is not None:
+            apoints, afaces, cell = _voronoi_subsample(apoints, afaces, max_points)
+        else:
+            apoints, cell = _voxel_subsample(apoints, max_points)
+        notes.append(f"analysed on a subsample of {len(apoints)} of {len(kept_idx)} points")
+        new_of_merged[kept_idx] = cell
+    # vertices not analysed take their nearest analysed point
+    missing = new_of_merged < 0
+    if missing.any():
+        _, nearest = cKDTree(apoints).query(upoints[missing])
+        new_of_merged[missing] = nearest
+    vertex_map = new_of_merged[merged_of_input]
+    return Prepared(apoints, afaces, vertex_map, subsampled, notes)
+
+
+def _components(n: int, edges: np.ndarray):
+    g = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return csgraph.connected_components(g, directed=False)
+
+
+def _voxel_pick(points: np.ndarray, target: int) -> np.ndarray:
+    """Indices of about `target` well-spread points: one per cell of a voxel
+    grid (the point nearest its cell's centre), the cell size found by bisection."""
+    lo_pt = points.min(0)
+    extent = np.ptp(points, axis=0).max()
+    lo, hi = extent / 1e4, extent
+
+    def pick(h):
+        cells = np.floor((points - lo_pt) / h).astype(np.int64)
+        centre = (cells + 0.5) * h + lo_pt
+        d = np.einsum("ij,ij->i", points - centre, points - centre)
+        order = np.lexsort((d, cells[:, 2], cells[:, 1], cells[:, 0]))
+        c = cells[order]
+        first = np.ones(len(order), bool)
+        first[1:] = (c[1:] != c[:-1]).any(axis=1)
+        return np.sort(order[first])
+
+    best = None
+    for _ in range(40):
+        h = np.sqrt(lo * hi)
+        idx = pick(h)
+        if len(idx) > target:
+            lo = h
+        else:
+            hi = h
+            best = idx
+            if len(idx) > 0.95 * target:
+                break
+    if best is None:
+        best = pick(hi)
+    return best
+
+
+def _voxel_subsample(points: np.ndarray, target: int):
+    idx = _voxel_pick(points, target)
+    _, cell = cKDTree(points[idx]).query(points)
+    return points[idx], cell.astype(np.int64)
+
+
+def _voronoi_subsample(points: np.ndarray, faces: np.ndarray, target: int):
+    """Subsample a mesh: voxel-grid seeds, geodesic Voronoi cells by
+    multi-source Dijkstra along the edges, dual triangles where three cells meet."""
+    seeds = _voxel_pick(points, target)
+    edges = mesh_edges(faces)
+    length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    n = len(points)
+    g = sp.coo_matrix((length, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+    _, _, src = csgraph.dijkstra(
+        g, directed=False, indices=seeds, min_only=True, return_predecessors=True
+    )
+    seed_rank = np.full(n, -1, np.int64)
+    seed_rank[seeds] = np.arange(len(seeds))
+    cell = seed_rank[src]
+    if (cell < 0).any():  # unreachable vertices (cannot happen after cleanup)
+        _, near = cKDTree(points[seeds]).query(points[cell < 0])
+        cell[cell < 0] = near
+    dual = cell[faces]
+    ok = (dual[:, 0] != dual[:, 1]) & (dual[:, 1] != dual[:, 2]) & (dual[:, 2] != dual[:, 0])
+    dual = dual[ok]
+    if len(dual):
+        dual = np.unique(np.sort(dual, axis=1), axis=0)
+    # cell adjacencies that no dual triangle covers are kept as flat triangles
+    # (a, b, b): they carry the edge a-b into the 1-ring neighbourhood
+    ce = np.sort(cell[edges], axis=1)
+    ce = np.unique(ce[ce[:, 0] != ce[:, 1]], axis=0)
+    have = mesh_edges(dual) if len(dual) else np.empty((0, 2), np.int64)
+    code = ce[:, 0] * len(seeds) + ce[:, 1]
+    lonely = ce[~np.isin(code, have[:, 0] * len(seeds) + have[:, 1])]
+    if len(lonely):
+        dual = np.concatenate([dual, np.column_stack([lonely[:, 0], lonely[:, 1], lonely[:, 1]])])
+    return points[seeds], dual.astype(np.int64), cell
