@@ -125,6 +125,7 @@ def lloyd(
     *,
     iterations: int = 8,
     allowed: np.ndarray | None = None,
+    trim: float | None = None,
 ):
     """Lloyd relaxation of a segmentation under the local errors (Eq. 12).
 
@@ -132,9 +133,18 @@ def lloyd(
     against its own part.
     """
     J = len(seeds)
+    core = allowed
     for _ in range(iterations):
-        X = fit_parts(data, labels, J, mask=allowed)
+        X = fit_parts(data, labels, J, mask=core)
         L = local_errors(data, X)
+        if trim is not None:
+            # fit the next transforms to each part's core only (the points it
+            # fits best), so that points near a misplaced boundary do not
+            # drag the fits towards it: a trimmed Lloyd step
+            own = np.where(labels >= 0, L[np.arange(len(labels)), np.maximum(labels, 0)], np.inf)
+            core = _part_core(own, labels, J, trim)
+            if allowed is not None:
+                core &= allowed
         new = connected_assign(L, seeds, graph, allowed=allowed)
         # a seed moves to the point of its part that the part fits best
         Lown = np.where(new >= 0, L[np.arange(len(new)), np.maximum(new, 0)], np.inf)
@@ -150,6 +160,21 @@ def lloyd(
             break
     X = fit_parts(data, labels, J, mask=allowed)
     return labels, seeds, assigned_errors(data, X, labels)
+
+
+def _part_core(own: np.ndarray, labels: np.ndarray, J: int, fraction: float) -> np.ndarray:
+    """Mask of the `fraction` of each part's points with the smallest errors."""
+    order = np.lexsort((own, labels))
+    lab = labels[order]
+    size = np.bincount(np.maximum(labels, 0)[labels >= 0], minlength=J)
+    mask = np.zeros(len(labels), bool)
+    pos = np.arange(len(order))
+    valid = lab >= 0
+    first = np.searchsorted(lab, lab)
+    rank = pos - first
+    keep = valid & (rank < np.maximum(np.ceil(fraction * size[np.maximum(lab, 0)]), 6))
+    mask[order[keep]] = True
+    return mask
 
 
 def choose_count(counts: np.ndarray, max_error: np.ndarray) -> tuple[int, np.ndarray]:
@@ -230,9 +255,16 @@ def cluster(
     top = int(min(top, allowed_mask.sum()))
     lsub = lengths.multiply(allowed_mask[:, None]).multiply(allowed_mask[None, :]).tocsr()
     results = []
+    labels = _grow(seeds, lsub, allowed_mask)
     while True:
-        labels = _grow(seeds, lsub, allowed_mask)
         labels, seeds, err = lloyd(data, labels, seeds, sub, iterations=iterations, allowed=allowed_mask)
+        if len(seeds) > n_min:
+            # Lloyd stops in local minima: also regrow every part from its
+            # seed and relax again; keep whichever has the lower total error
+            alt = lloyd(data, _grow(seeds, lsub, allowed_mask), seeds, sub, iterations=iterations,
+                        allowed=allowed_mask)
+            if alt[2][allowed_mask].sum() < err[allowed_mask].sum():
+                labels, seeds, err = alt
         results.append((len(seeds), labels, seeds.copy(), err))
         log.debug("clustering: %d parts, max error %.3g", len(seeds), err[allowed_mask].max())
         if len(seeds) >= top:
@@ -243,7 +275,16 @@ def cluster(
         if not cand.any():
             break
         idx = np.flatnonzero(cand)
-        seeds = np.append(seeds, idx[np.argmin(rigidity[idx])])
+        new = idx[np.argmin(rigidity[idx])]
+        # the new part starts as the share of its old part nearer to it than to
+        # the old part's seed; the rest of the segmentation is kept (a
+        # continuation of the previous count, not a regrowth from scratch)
+        old = labels[new]
+        inside = labels == old
+        pair = _grow(np.array([seeds[old], new]), lsub, inside)
+        labels = labels.copy()
+        labels[pair == 1] = len(seeds)
+        seeds = np.append(seeds, new)
     counts = np.array([r[0] for r in results])
     max_error = np.array([r[3][allowed_mask].max() for r in results])
     if n_parts is None:

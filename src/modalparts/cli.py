@@ -1,0 +1,175 @@
+"""Command line: ``modalparts decompose INPUT``, ``modalparts demo``.
+
+Parses arguments, calls the pipeline and the writers, maps errors to exit
+codes (a user's mistake: one line on stderr, exit 2). No math here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import shutil
+import sys
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+from . import __version__
+from .errors import InputError, ModalPartsError
+from .neighborhood import KINDS
+
+log = logging.getLogger("modalparts")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _positive_float(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def _add_decompose_options(p):
+    p.add_argument("-o", "--output", metavar="OUTDIR", help="output folder (default: <stem>_parts/ beside the input)")
+    p.add_argument("--parts", type=_positive_int, metavar="K", help="number of parts (default: automatic, Fig. 4)")
+    p.add_argument("--max-parts", type=_positive_int, default=20, metavar="K", help="largest automatic count (default 20)")
+    p.add_argument("--modes", type=_positive_int, default=100, metavar="N", help="eigenmodes used (default 100)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    p.add_argument("--neighborhood", choices=KINDS, default="auto", help="neighbourhood kind (default auto)")
+    p.add_argument("--radius", type=_positive_float, help="ball radius for --neighborhood radius")
+    p.add_argument("--k", type=_positive_int, default=10, help="neighbour count for --neighborhood knn")
+    p.add_argument("--max-points", type=_positive_int, default=20000, metavar="N", help="analysis cap (default 20000)")
+    p.add_argument("--backend", choices=("auto", "cholmod", "splu"), default="auto", help="sparse factorization")
+    p.add_argument("--no-preview", action="store_true", help="skip preview.png")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="modalparts", description="Decompose a deformable shape into near-rigid parts.")
+    parser.add_argument("--version", action="version", version=f"modalparts {__version__}")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    parser.add_argument("-v", "--verbose", action="store_true", help="more detail on stderr")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    p = sub.add_parser("decompose", help="decompose a mesh or point cloud file")
+    p.add_argument("input", help="mesh (OBJ OFF PLY STL glTF GLB) or point cloud (PLY XYZ PTS NPY)")
+    _add_decompose_options(p)
+    d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
+    _add_decompose_options(d)
+    return parser
+
+
+def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
+    """Write every output into `outdir`, atomically: all files go to a
+    temporary folder first and are moved in at the end, summary.json last."""
+    from .export import part_colors, write_labels, write_ply, write_seg, write_summary
+    from .render import preview as render_preview
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".modalparts-", dir=outdir))
+    try:
+        names = []
+        write_labels(tmp / "labels.txt", dec.labels)
+        names.append("labels.txt")
+        if dec.face_labels is not None:
+            write_seg(tmp / "faces.seg", dec.face_labels)
+            names.append("faces.seg")
+        write_ply(tmp / "parts.ply", dec.shape.points, dec.shape.faces, part_colors(dec.n_parts)[dec.labels])
+        names.append("parts.ply")
+        if preview:
+            log.info("writing preview.png ...")
+            render_preview(dec, tmp / "preview.png")
+            names.append("preview.png")
+        write_summary(tmp / "summary.json", dec)
+        names.append("summary.json")
+        stale = outdir / "summary.json"
+        if stale.exists():
+            stale.unlink()
+        for name in names:
+            os.replace(tmp / name, outdir / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return [outdir / n for n in names]
+
+
+def _run_decompose(args, input_path: Path, outdir: Path) -> int:
+    from .pipeline import decompose
+    from .shape import load
+
+    shape = load(input_path)
+    log.info("loaded %s: %d points, %s faces", input_path.name, len(shape.points),
+             "no" if shape.faces is None else len(shape.faces))
+    dec = decompose(
+        shape,
+        n_modes=args.modes,
+        n_parts=args.parts,
+        max_parts=args.max_parts,
+        neighborhood_kind=args.neighborhood,
+        radius=args.radius,
+        k=args.k,
+        max_points=args.max_points,
+        backend=args.backend,
+        rng=args.seed,
+    )
+    files = write_outputs(dec, outdir, preview=not args.no_preview)
+    log.info("%d parts; wrote %s in %s (%.1f s)", dec.n_parts, ", ".join(f.name for f in files), outdir,
+             dec.timings["total"])
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("modalparts: %(message)s"))
+    root = logging.getLogger("modalparts")
+    root.handlers[:] = [handler]
+    root.setLevel(level)
+    root.propagate = False
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        if args.command == "demo":
+            src = resources.files("modalparts") / "data" / "cow.off"
+            with resources.as_file(src) as path:
+                outdir = Path(args.output or "modalparts-demo")
+                return _run_decompose(args, Path(path), outdir)
+        input_path = Path(args.input)
+        outdir = Path(args.output) if args.output else input_path.parent / f"{input_path.stem}_parts"
+        if not input_path.exists():
+            raise InputError(f"no such file: {input_path}")
+        return _run_decompose(args, input_path, outdir)
+    except ModalPartsError as exc:
+        sys.stderr.write(f"modalparts: error: {exc}\n")
+        return 2
+    except MemoryError:
+        sys.stderr.write("modalparts: error: out of memory; try a smaller --max-points\n")
+        return 1
+    except KeyboardInterrupt:
+        sys.stderr.write("modalparts: interrupted\n")
+        return 130
+    except OSError as exc:
+        sys.stderr.write(f"modalparts: error: {exc.strerror or exc}: {exc.filename or ''}\n")
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,117 @@
+"""Pictures of what was computed (PNG, matplotlib, no screen needed).
+
+``preview.png``: the parts, the local rigidity of Fig. 3, the error curve
+and its curvature of Fig. 4, and a few modes of Fig. 2 (the shape displaced
+along the mode, coloured by the displacement's magnitude). Views are
+orthographic along the shape's thinnest principal axis.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import PolyCollection  # noqa: E402
+
+from .export.ply import part_colors  # noqa: E402
+
+__all__ = ["view_frame", "draw_shape", "preview"]
+
+MAX_DRAWN_FACES = 60000
+
+
+def view_frame(points: np.ndarray) -> np.ndarray:
+    """Rows: screen-x, screen-y and depth axes (principal axes, signs fixed)."""
+    q = points - points.mean(axis=0)
+    _, _, vt = np.linalg.svd(q[:: max(1, len(q) // 20000)], full_matrices=False)
+    e1, e2 = vt[0], vt[1]
+    if e2 @ np.array([0.0, 1.0, 0.0]) < 0 and abs(e2[1]) >= abs(e2[2]):
+        e2 = -e2
+    elif abs(e2[2]) > abs(e2[1]) and e2[2] < 0:
+        e2 = -e2
+    if e1 @ np.array([1.0, 0.0, 0.0]) < 0:
+        e1 = -e1
+    return np.stack([e1, e2, np.cross(e1, e2)])
+
+
+def draw_shape(ax, points, faces, colors, frame, *, title=None, point_size=None):
+    """Draw a mesh (depth-sorted, shaded triangles) or a point cloud into `ax`."""
+    P = points @ frame.T
+    colors = np.asarray(colors, dtype=float)
+    if colors.max() > 1.0:
+        colors = colors / 255.0
+    if faces is not None and len(faces) and len(faces) <= MAX_DRAWN_FACES:
+        f = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
+        tri = P[f]
+        nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        shade = 0.35 + 0.65 * np.abs(nrm[:, 2]) / np.maximum(np.linalg.norm(nrm, axis=1), 1e-300)
+        fc = colors[f].mean(axis=1) * shade[:, None]
+        order = np.argsort(tri[:, :, 2].mean(axis=1))
+        pc = PolyCollection(tri[order, :, :2], facecolors=np.clip(fc[order], 0, 1), edgecolors="none")
+        ax.add_collection(pc)
+    else:
+        order = np.argsort(P[:, 2])
+        s = point_size or max(0.3, min(8.0, 4000.0 / len(P)))
+        ax.scatter(P[order, 0], P[order, 1], c=np.clip(colors[order], 0, 1), s=s, linewidths=0)
+    pad = 0.03 * np.ptp(P[:, :2], axis=0).max()
+    ax.set_xlim(P[:, 0].min() - pad, P[:, 0].max() + pad)
+    ax.set_ylim(P[:, 1].min() - pad, P[:, 1].max() + pad)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    if title:
+        ax.set_title(title, fontsize=10)
+
+
+def _scalar_colors(v, cmap="viridis"):
+    v = np.asarray(v, float)
+    lo, hi = np.quantile(v, [0.02, 0.98])
+    return matplotlib.colormaps[cmap](np.clip((v - lo) / max(hi - lo, 1e-300), 0, 1))[:, :3]
+
+
+def preview(dec, path, *, n_show_modes: int = 4) -> None:
+    """Write the preview PNG of a :class:`~modalparts.Decomposition`."""
+    shape, prep = dec.shape, dec.prepared
+    frame = view_frame(prep.points)
+    fig = plt.figure(figsize=(16, 9), dpi=100)
+    gs = fig.add_gridspec(2, 4, height_ratios=[1.25, 1])
+    colors = part_colors(dec.n_parts)
+    ax = fig.add_subplot(gs[0, :2])
+    big = shape.faces is not None and len(shape.faces) > MAX_DRAWN_FACES
+    if big or shape.faces is None and len(shape.points) > 200000:
+        draw_shape(ax, prep.points, prep.faces, colors[dec.point_labels], frame)
+    else:
+        draw_shape(ax, shape.points, shape.faces, colors[dec.labels], frame)
+    ax.set_title(f"{shape.name}: {dec.n_parts} parts", fontsize=12)
+
+    ax = fig.add_subplot(gs[0, 2])
+    rig = np.log10(np.maximum(dec.rigidity, 1e-300))
+    draw_shape(ax, prep.points, prep.faces, _scalar_colors(-rig, "RdYlBu_r"), frame)
+    ax.set_title("local rigidity (Fig. 3): red = rigid", fontsize=10)
+
+    ax = fig.add_subplot(gs[0, 3])
+    c = dec.clustering
+    ax.semilogy(c.counts, c.max_error, "o-", color="C0", ms=3)
+    ax.axvline(dec.clustering.n_parts, color="C3", lw=1, ls="--")
+    ax.set_xlabel("parts")
+    ax.set_ylabel("max local error", color="C0")
+    ax2 = ax.twinx()
+    ax2.plot(c.counts, c.curvature, "s-", color="C1", ms=3)
+    ax2.set_ylabel("curvature of log error", color="C1")
+    ax.set_title(f"error curve (Fig. 4): chosen {dec.clustering.n_parts}", fontsize=10)
+
+    m = dec.modes
+    diag = float(np.linalg.norm(np.ptp(prep.points, axis=0)))
+    show = np.unique(np.linspace(0, m.n_modes - 1, n_show_modes).round().astype(int)) if m.n_modes > 4 else range(m.n_modes)
+    show = list(range(min(3, m.n_modes))) + [k for k in show if k >= 3][: n_show_modes - 3] if m.n_modes > 3 else show
+    for col, k in enumerate(list(show)[:4]):
+        ax = fig.add_subplot(gs[1, col])
+        v = m.field(k)
+        mag = np.linalg.norm(v, axis=1)
+        disp = prep.points + v * (0.08 * diag / max(mag.max(), 1e-300))
+        draw_shape(ax, disp, prep.faces, _scalar_colors(mag, "magma"), frame)
+        ax.set_title(f"mode {k + 1} (Fig. 2): lambda={m.values[k]:.3g}, a={dec.articulation[k]:.2f}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
