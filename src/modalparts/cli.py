@@ -50,7 +50,8 @@ def _positive_float(text):
 def _add_decompose_options(p):
     p.add_argument("-o", "--output", metavar="OUTDIR", help="output folder (default: <stem>_parts/ beside the input)")
     p.add_argument("--parts", type=_positive_int, metavar="K", help="number of parts (default: automatic, Fig. 4)")
-    p.add_argument("--max-parts", type=_positive_int, default=20, metavar="K", help="largest automatic count (default 20)")
+    p.add_argument("--max-parts", type=_positive_int, default=20, metavar="K",
+                   help="largest automatic count (default 20)")
     p.add_argument("--modes", type=_positive_int, default=100, metavar="N", help="eigenmodes used (default 100)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument("--neighborhood", choices=KINDS, default="auto", help="neighbourhood kind (default auto)")

@@ -223,7 +223,6 @@ def compute_modes(
     dim = H.shape[0]
     if H.shape != (dim, dim) or dim % 3:
         raise InputError(f"`H` must be square with 3N rows, shape is {H.shape}")
-    n = dim // 3
     n_comp, comp = csgraph.connected_components(_sparsity_graph(H), directed=False)
     if points is None:
         raise InputError("`points` are needed to remove the rigid motions")

@@ -17,7 +17,7 @@ from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
 from .rigid_fit import fit_data
-from .shape import Shape, as_shape, prepare
+from .shape import as_shape, prepare
 
 __all__ = ["decompose", "face_labels_from_vertices"]
 

@@ -103,9 +103,11 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
 
     m = dec.modes
     diag = float(np.linalg.norm(np.ptp(prep.points, axis=0)))
-    show = np.unique(np.linspace(0, m.n_modes - 1, n_show_modes).round().astype(int)) if m.n_modes > 4 else range(m.n_modes)
-    show = list(range(min(3, m.n_modes))) + [k for k in show if k >= 3][: n_show_modes - 3] if m.n_modes > 3 else show
-    for col, k in enumerate(list(show)[:4]):
+    # the three lowest modes and one from the middle of the spectrum
+    show = list(range(min(3, m.n_modes)))
+    if m.n_modes > 3:
+        show.append(m.n_modes // 3)
+    for col, k in enumerate(show[:n_show_modes]):
         ax = fig.add_subplot(gs[1, col])
         v = m.field(k)
         mag = np.linalg.norm(v, axis=1)

@@ -1,0 +1,85 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from modalparts.cli import main
+
+from shapes import capsule_chain
+
+
+@pytest.fixture(scope="module")
+def tube_file(tmp_path_factory):
+    p, f, _ = capsule_chain(3)
+    path = tmp_path_factory.mktemp("in") / "tube.obj"
+    trimesh.Trimesh(p, f, process=False).export(path)
+    return path
+
+
+def test_decompose_writes_every_output(tube_file, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["decompose", str(tube_file), "-o", str(out), "--modes", "30", "--parts", "3"]) == 0
+    n_v, n_f = 0, 0
+    s = trimesh.load(tube_file, process=False)
+    n_v, n_f = len(s.vertices), len(s.faces)
+    labels = np.loadtxt(out / "labels.txt", dtype=int)
+    seg = np.loadtxt(out / "faces.seg", dtype=int)
+    assert labels.shape == (n_v,) and seg.shape == (n_f,)
+    assert set(np.unique(labels)) == {0, 1, 2}
+    summary = json.loads((out / "summary.json").read_text())
+    keys = ["n_points", "n_parts", "eigenvalues", "articulation", "error_curve", "parameters", "version", "timings"]
+    for key in keys:
+        assert key in summary
+    assert set(summary["timings"]) >= {"modes", "clustering", "total"}
+    assert summary["n_parts"] == 3 and len(summary["eigenvalues"]) == 30
+    ply = trimesh.load(out / "parts.ply", process=False)
+    assert len(ply.vertices) == n_v and len(ply.faces) == n_f
+    assert (out / "preview.png").stat().st_size > 10000
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    err = capsys.readouterr().err
+    assert "modes" in err and "Traceback" not in err
+
+
+def test_default_output_folder_beside_input(tube_file, tmp_path):
+    src = tmp_path / "x.obj"
+    src.write_bytes(tube_file.read_bytes())
+    assert main(["-q", "decompose", str(src), "--modes", "20", "--parts", "2", "--no-preview"]) == 0
+    assert (tmp_path / "x_parts" / "summary.json").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["decompose", "{tmp}/missing.obj"], "no such file"),
+        (["decompose", "{tmp}/a.xyz"], "NaN"),
+        (["decompose", "{tmp}/a.foo"], "unknown format"),
+        (["decompose", "{tmp}/few.xyz"], "too few points"),
+        (["decompose", "{tube}", "--parts", "0"], "positive integer"),
+        (["decompose", "{tube}", "--modes", "abc"], "positive integer"),
+        (["decompose", "{tube}", "--neighborhood", "cube"], "invalid choice"),
+        (["decompose", "{tube}", "--neighborhood", "ring", "--radius", "-1"], "positive number"),
+        (["decompose", "{tmp}/flat.off"], "zero area"),
+    ],
+)
+def test_bad_input_one_line_exit_2(tube_file, tmp_path, args, message):
+    (tmp_path / "a.xyz").write_text("0 0 0\n" * 5 + "nan 1 2\n" + "1 2 3\n" * 10)
+    (tmp_path / "a.foo").write_text("hello")
+    (tmp_path / "few.xyz").write_text("0 0 0\n1 0 0\n0 1 0\n")
+    pts = "\n".join(f"{i} 0 0" for i in range(12))
+    (tmp_path / "flat.off").write_text(f"OFF\n12 2 0\n{pts}\n3 0 1 2\n3 3 4 5\n")
+    argv = [a.format(tmp=tmp_path, tube=tube_file) for a in args] + ["-o", str(tmp_path / "out")]
+    r = subprocess.run([sys.executable, "-m", "modalparts", *argv], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    errors = [line for line in lines if "error" in line]
+    assert len(errors) == 1 and message in errors[0] and errors[0] == lines[-1], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
+def test_no_command_prints_help():
+    r = subprocess.run([sys.executable, "-m", "modalparts"], capture_output=True, text=True)
+    assert r.returncode == 2 and "decompose" in r.stderr

@@ -1,0 +1,77 @@
+import numpy as np
+import pytest
+
+from modalparts import InputError, arap_hessian, compute_modes, neighborhood
+from modalparts.modes import available_backends, rigid_motions
+
+from shapes import capsule_chain
+
+
+@pytest.fixture(scope="module")
+def chain():
+    p, f, _ = capsule_chain(3)
+    H = arap_hessian(p, neighborhood(p, f))
+    return p, H
+
+
+@pytest.mark.parametrize("backend", available_backends())
+def test_residuals_orthogonality_and_order(chain, backend):
+    p, H = chain
+    m = compute_modes(H, 40, points=p, backend=backend)
+    assert m.backend == backend
+    assert (np.diff(m.values) >= 0).all() and m.values[0] > 0
+    assert (m.residuals <= 1e-8 * m.norm).all()
+    assert np.allclose(m.vectors.T @ m.vectors, np.eye(40), atol=1e-8)
+    Z = rigid_motions(p, np.zeros(len(p), int))
+    assert np.abs(Z.T @ m.vectors).max() < 1e-8
+
+
+def test_backends_and_dense_agree(chain):
+    p, H = chain
+    vals = [compute_modes(H, 20, points=p, backend=b).values for b in available_backends()]
+    for v in vals[1:]:
+        assert np.allclose(v, vals[0], rtol=1e-8)
+    # a small shape goes through the dense path: same lowest values as the sparse one
+    q, f, _ = capsule_chain(1, per_length=14, n_around=10)
+    Hq = arap_hessian(q, neighborhood(q, f))
+    dense = compute_modes(Hq, 15, points=q)
+    assert dense.backend == "dense"
+    import modalparts.modes as mm
+
+    old = mm.DENSE_LIMIT
+    mm.DENSE_LIMIT = 0
+    try:
+        sparse = compute_modes(Hq, 15, points=q)
+    finally:
+        mm.DENSE_LIMIT = old
+    assert np.allclose(dense.values, sparse.values, rtol=1e-8)
+
+
+def test_deterministic(chain):
+    p, H = chain
+    a = compute_modes(H, 30, points=p, rng=7)
+    b = compute_modes(H, 30, points=p, rng=7)
+    assert np.array_equal(a.values, b.values) and np.array_equal(a.vectors, b.vectors)
+
+
+def test_several_components_remove_every_rigid_motion():
+    p1, f1, _ = capsule_chain(2)
+    p2, f2, _ = capsule_chain(2)
+    p = np.vstack([p1, p2 + [0.0, 5.0, 0.0]])
+    f = np.vstack([f1, f2 + len(p1)])
+    H = arap_hessian(p, neighborhood(p, f))
+    m = compute_modes(H, 30, points=p)
+    assert m.n_components == 2 and m.nullity == 12
+    comp = np.repeat([0, 1], [len(p1), len(p2)])
+    Z = rigid_motions(p, comp)
+    assert np.abs(Z.T @ m.vectors).max() < 1e-8
+    assert m.values[0] > 1e-6 * m.values[-1]
+    assert (m.residuals <= 1e-8 * m.norm).all()
+
+
+def test_bad_parameters(chain):
+    p, H = chain
+    with pytest.raises(InputError, match="n_modes"):
+        compute_modes(H, 0, points=p)
+    with pytest.raises(InputError, match="backend"):
+        compute_modes(H, 10, points=p, backend="magma")

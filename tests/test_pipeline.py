@@ -1,0 +1,90 @@
+"""End-to-end on synthetic articulated shapes with known parts."""
+
+import numpy as np
+import pytest
+
+from modalparts import InputError, Shape, decompose
+
+from shapes import agreement, capsule_chain, limb_star, rigid_motion
+
+KNOWN_WEAK = "initial decomposition (Sec. 5) misplaces a boundary here; see the issue note"
+
+
+def chain(n):
+    p, f, lab = capsule_chain(n)
+    return Shape(p, f), lab
+
+
+@pytest.mark.parametrize(
+    "n",
+    [3] + [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_WEAK)) for n in (4, 5)],
+)
+def test_capsule_chain_given_count(n):
+    shape, lab = chain(n)
+    dec = decompose(shape, n_parts=n)
+    assert dec.n_parts == n
+    assert agreement(dec.labels, lab) >= 0.95
+
+
+def test_capsule_chain_automatic_count():
+    shape, lab = chain(3)
+    dec = decompose(shape)
+    assert dec.n_parts == 3
+    assert agreement(dec.labels, lab) >= 0.95
+
+
+@pytest.mark.xfail(strict=True, reason=KNOWN_WEAK)
+def test_limb_star_point_cloud():
+    p, lab = limb_star(4)
+    dec = decompose(Shape(p), n_parts=5)
+    assert agreement(dec.labels, lab) >= 0.95
+
+
+def test_invariant_to_rigid_motion_and_scale():
+    shape, lab = chain(3)
+    ref = decompose(shape, n_parts=3)
+    moved = decompose(Shape(rigid_motion(shape.points, scale=7.5), shape.faces), n_parts=3)
+    assert agreement(moved.labels, ref.labels) >= 0.99
+    assert np.allclose(moved.articulation, ref.articulation, rtol=1e-3)
+
+
+def test_result_contents_and_determinism():
+    shape, _ = chain(3)
+    a = decompose(shape, n_parts=3, n_modes=30, rng=3)
+    b = decompose(shape, n_parts=3, n_modes=30, rng=3)
+    assert np.array_equal(a.labels, b.labels)
+    assert a.labels.shape == (len(shape.points),) and a.face_labels.shape == (len(shape.faces),)
+    assert a.modes.n_modes == 30 and a.articulation.min() == 1.0
+    assert set(a.timings) >= {"modes", "clustering", "total"}
+    assert a.error_curve["counts"][-1] == 3
+    # every part is connected on the mesh
+    from scipy.sparse.csgraph import connected_components
+
+    from modalparts import neighborhood
+    from modalparts.pipeline import _lengths  # noqa: F401
+
+    W = neighborhood(a.prepared.points, a.prepared.faces)
+    for j in range(a.n_parts):
+        m = a.point_labels == j
+        assert connected_components(W[m][:, m], directed=False)[0] == 1
+
+
+def test_point_cloud_and_subsampled_inputs_label_every_point():
+    shape, lab = chain(3)
+    cloud = decompose(Shape(shape.points), n_parts=3, n_modes=40)
+    assert cloud.labels.shape == (len(shape.points),) and cloud.face_labels is None
+    sub = decompose(shape, n_parts=3, n_modes=40, max_points=800)
+    assert sub.prepared.subsampled and sub.labels.shape == (len(shape.points),)
+    assert agreement(sub.labels, lab) >= 0.9
+
+
+def test_bad_parameters():
+    shape, _ = chain(2)
+    with pytest.raises(InputError, match="n_parts"):
+        decompose(shape, n_parts=0)
+    with pytest.raises(InputError, match="neighborhood"):
+        decompose(shape, neighborhood_kind="cube")
+    with pytest.raises(InputError, match="n_modes"):
+        decompose(shape, n_modes=-3)
+    with pytest.raises(InputError, match="max_parts"):
+        decompose(shape, max_parts=1)

@@ -1,0 +1,93 @@
+import numpy as np
+import pytest
+import trimesh
+
+from modalparts import InputError, Shape, load, prepare
+
+from shapes import capsule_chain
+
+
+@pytest.fixture(scope="module")
+def tube():
+    p, f, _ = capsule_chain(2)
+    return p, f
+
+
+@pytest.mark.parametrize("ext", ["obj", "off", "ply", "stl", "glb", "gltf"])
+def test_mesh_formats_roundtrip(tmp_path, tube, ext):
+    p, f = tube
+    path = tmp_path / f"tube.{ext}"
+    trimesh.Trimesh(p, f, process=False).export(path)
+    s = load(path)
+    assert s.faces is not None and len(s.faces) == len(f)
+    # STL stores triangles, not shared vertices: the cleanup merges them again
+    prep = prepare(s)
+    assert len(prep.points) == len(p)
+    assert np.allclose(prep.points[prep.vertex_map], s.points, atol=1e-5)
+
+
+def test_point_formats(tmp_path):
+    p = np.random.default_rng(0).random((50, 3))
+    np.save(tmp_path / "a.npy", p)
+    np.savetxt(tmp_path / "a.xyz", p)
+    (tmp_path / "a.pts").write_text(f"{len(p)}\n" + "\n".join(" ".join(map(str, r)) for r in p))
+    trimesh.PointCloud(p).export(tmp_path / "a.ply")
+    for name in ["a.npy", "a.xyz", "a.pts", "a.ply"]:
+        s = load(tmp_path / name)
+        assert s.faces is None
+        assert np.allclose(s.points, p, atol=1e-6), name
+
+
+def test_cleanup_keeps_input_indexing(tube):
+    p, f = tube
+    # duplicate every vertex of face 0, add a degenerate face and a stray vertex
+    dup = p[f[0]]
+    p2 = np.vstack([p, dup, [[9.0, 9.0, 9.0]]])
+    f2 = np.vstack([f, [len(p), len(p) + 1, len(p) + 2], [0, 0, 1]])
+    prep = prepare(Shape(p2, f2))
+    assert len(prep.vertex_map) == len(p2)
+    assert len(prep.points) == len(p)
+    assert np.allclose(prep.points[prep.vertex_map[: len(p) + 3]], p2[: len(p) + 3])
+    assert any("duplicate" in n for n in prep.notes) and any("degenerate" in n for n in prep.notes)
+
+
+def test_subsample_carries_every_vertex(tube):
+    p, f = tube
+    prep = prepare(Shape(p, f), max_points=400)
+    assert prep.subsampled and 300 <= len(prep.points) <= 400
+    d = np.linalg.norm(prep.points[prep.vertex_map] - p, axis=1)
+    assert d.max() < 0.2 * np.ptp(p, axis=0).max()
+    cloud = prepare(Shape(p), max_points=400)
+    assert cloud.subsampled and len(cloud.points) <= 400
+
+
+def test_bad_inputs(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        load(tmp_path / "missing.obj")
+    (tmp_path / "a.foo").write_text("x")
+    with pytest.raises(InputError, match="unknown format"):
+        load(tmp_path / "a.foo")
+    (tmp_path / "bad.off").write_text("OFF\nthis is not an off file\n")
+    with pytest.raises(InputError, match="bad.off"):
+        load(tmp_path / "bad.off")
+    p = np.random.default_rng(0).random((30, 3))
+    p[4, 1] = np.nan
+    np.save(tmp_path / "nan.npy", p)
+    with pytest.raises(InputError, match="NaN"):
+        load(tmp_path / "nan.npy")
+    with pytest.raises(InputError, match="too few points"):
+        Shape(np.zeros((3, 3)))
+    with pytest.raises(InputError, match="shape"):
+        Shape(np.zeros((30, 2)))
+    with pytest.raises(InputError, match="coincide"):
+        prepare(Shape(np.ones((30, 3))))
+    q = np.random.default_rng(0).random((30, 3))
+    with pytest.raises(InputError, match="outside"):
+        Shape(q, np.array([[0, 1, 99]]))
+    with pytest.raises(InputError, match="zero area"):
+        prepare(Shape(q, np.array([[0, 1, 1], [2, 2, 3]])))
+    (tmp_path / "t.xyz").write_text("1 2\n")
+    with pytest.raises(InputError, match="line 1"):
+        load(tmp_path / "t.xyz")
+    with pytest.raises(InputError, match="max_points"):
+        prepare(Shape(q), max_points=5)
