@@ -3,17 +3,7 @@
 import numpy as np
 
 from modalparts import decompose, load
-
-
-def one_minus_rand(a, b):
-    _, ia = np.unique(a, return_inverse=True)
-    _, ib = np.unique(b, return_inverse=True)
-    M = np.zeros((ia.max() + 1, ib.max() + 1))
-    np.add.at(M, (ia, ib), 1)
-    n = len(a)
-    s2 = lambda x: (x * (x - 1) / 2).sum()  # noqa: E731
-    tot = n * (n - 1) / 2
-    return 1 - (tot + 2 * s2(M) - s2(M.sum(1)) - s2(M.sum(0))) / tot
+from modalparts.metrics import rand_distance as one_minus_rand
 
 
 def test_psb_octopus_matches_humans(data_dir):
