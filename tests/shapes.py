@@ -26,7 +26,7 @@ def capsule_chain(n_segments=4, *, length=1.0, radius=0.16, bend=35.0, neck=0.45
         r *= 1.0 - (1.0 - neck) * np.exp(-(((s - j) / w) ** 2))
     # bend angle grows smoothly across each joint
     phi = np.zeros_like(s)
-    signs = np.where(np.arange(len(joints)) % 2 == 0, 1.0, -1.0) if len(joints) > 1 else np.ones(1)
+    signs = np.where(np.arange(len(joints)) % 2 == 0, 1.0, -1.0)
     for j, sg in zip(joints, signs, strict=True):
         phi += sg * np.deg2rad(bend) * _smoothstep((s - j + w) / (2 * w))
     ds = np.diff(s, prepend=s[0])

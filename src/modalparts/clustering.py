@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from .errors import InputError
-from .rigid_fit import FitData, fit_parts, local_errors
+from .rigid_fit import FitData, assigned_errors, fit_parts, local_errors
 
 __all__ = ["Clustering", "cluster", "lloyd", "choose_count", "connected_assign"]
 
@@ -123,7 +123,7 @@ def lloyd(
     seeds: np.ndarray,
     graph: sp.csr_matrix,
     *,
-    iterations: int = 5,
+    iterations: int = 8,
     allowed: np.ndarray | None = None,
     trim: float | None = None,
 ):
@@ -158,11 +158,8 @@ def lloyd(
         labels = new
         if changed == 0:
             break
-    L = local_errors(data, fit_parts(data, labels, J, mask=allowed))
-    own = np.zeros(len(labels))
-    ok = labels >= 0
-    own[ok] = L[np.flatnonzero(ok), labels[ok]]
-    return labels, seeds, own
+    X = fit_parts(data, labels, J, mask=allowed)
+    return labels, seeds, assigned_errors(data, X, labels)
 
 
 def _part_core(own: np.ndarray, labels: np.ndarray, J: int, fraction: float) -> np.ndarray:
@@ -204,7 +201,7 @@ def cluster(
     *,
     n_parts: int | None = None,
     max_parts: int = 20,
-    iterations: int = 5,
+    iterations: int = 8,
     allowed: np.ndarray | None = None,
 ) -> Clustering:
     """Greedy seeding, region growing and Lloyd iterations (Sec. 5.2).
@@ -223,7 +220,7 @@ def cluster(
         Part count; ``None`` chooses it from the error curve (Fig. 4).
     max_parts : int, default=20
         Largest count tried when choosing automatically.
-    iterations : int, default=5
+    iterations : int, default=8
         Lloyd iterations per count.
     allowed : (N,) bool or None
         Cluster only these points (the others get label -1).

@@ -106,12 +106,19 @@ def local_errors(data: FitData, X: np.ndarray) -> np.ndarray:
 
 
 def assigned_errors(data: FitData, X: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """``l_i,label(i)(U)`` computed directly (no expansion), for points with a label."""
+    """``l_i,label(i)(U)`` computed directly (no expansion), for points with a label
+    (0 for the others). One vectorized evaluation per part."""
     out = np.zeros(len(labels))
-    ok = labels >= 0
-    x = X[labels[ok]]  # (n, 6, K)
-    P = data.P[ok]
-    A_x = x[:, :3, :] + np.cross(x[:, 3:, :], P[:, :, None], axis=1)
-    diff = A_x - data.U[ok]
-    out[ok] = np.einsum("nak,nak,k->n", diff, diff, data.a)
+    for j in range(X.shape[0]):
+        idx = np.flatnonzero(labels == j)
+        if not len(idx):
+            continue
+        P = data.P[idx]
+        cbar, c = X[j, :3], X[j, 3:]  # (3, K)
+        # Eq. 12: cbar + c x p - u
+        d = data.U[idx] - cbar[None]
+        d[:, 0] -= c[1][None] * P[:, 2:3] - c[2][None] * P[:, 1:2]
+        d[:, 1] -= c[2][None] * P[:, 0:1] - c[0][None] * P[:, 2:3]
+        d[:, 2] -= c[0][None] * P[:, 1:2] - c[1][None] * P[:, 0:1]
+        out[idx] = np.einsum("nak,nak,k->n", d, d, data.a)
     return out
