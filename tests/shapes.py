@@ -10,7 +10,9 @@ def _smoothstep(x):
     return x * x * (3 - 2 * x)
 
 
-def capsule_chain(n_segments=4, *, length=1.0, radius=0.16, bend=35.0, neck=0.45, n_around=16, per_length=36):
+def capsule_chain(
+    n_segments=4, *, length=1.0, radius=0.25, bend=35.0, neck=0.4, joint_width=0.06, n_around=16, per_length=36
+):
     """A closed tube along a bent planar polyline, narrowing at the joints.
 
     Returns ``points (N, 3), faces (F, 3), labels (N,)`` with the segment of
@@ -20,7 +22,7 @@ def capsule_chain(n_segments=4, *, length=1.0, radius=0.16, bend=35.0, neck=0.45
     ns = int(per_length * n_segments) + 1
     s = np.linspace(0.0, total, ns)
     joints = np.arange(1, n_segments) * length
-    w = 0.12 * length
+    w = joint_width * length
     r = radius * np.ones_like(s)
     for j in joints:
         r *= 1.0 - (1.0 - neck) * np.exp(-(((s - j) / w) ** 2))
@@ -82,7 +84,7 @@ def capsule_chain(n_segments=4, *, length=1.0, radius=0.16, bend=35.0, neck=0.45
     return pts, faces.astype(np.int64), labels
 
 
-def limb_star(n_limbs=5, *, body=0.35, length=1.1, radius=0.12, neck=0.5, n_points=6000, rng=0):
+def limb_star(n_limbs=5, *, body=0.35, length=1.1, radius=0.12, neck=0.5, joint_width=0.06, n_points=6000, rng=0):
     """A point cloud: a sphere with `n_limbs` capped tubes, narrowing where
     they meet the body. Returns ``points (N, 3), labels (N,)`` (0 = body)."""
     rng = np.random.default_rng(rng)
@@ -94,7 +96,7 @@ def limb_star(n_limbs=5, *, body=0.35, length=1.1, radius=0.12, neck=0.5, n_poin
     start = 0.6 * body
 
     def limb_radius(s):
-        return radius * (1.0 - (1.0 - neck) * np.exp(-(((s - body) / (0.12 * length)) ** 2)))
+        return radius * (1.0 - (1.0 - neck) * np.exp(-(((s - body) / (joint_width * length)) ** 2)))
 
     area_body = 4 * np.pi * body**2
     area_limb = 2 * np.pi * radius * (length - start)

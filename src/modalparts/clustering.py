@@ -24,6 +24,7 @@ from scipy.sparse import csgraph
 
 from .errors import InputError
 from .rigid_fit import FitData, assigned_errors, fit_parts, local_errors
+from .shape import _voxel_pick
 
 __all__ = ["Clustering", "cluster", "lloyd", "choose_count", "connected_assign"]
 
@@ -43,6 +44,8 @@ class Clustering:
     max_error : (M,) float64   ``max_i l_i(U)`` for each count (Fig. 4, bottom)
     curvature : (M,) float64   discrete curvature of ``log max_error`` (NaN at the ends)
     errors : (N,) float64   each point's error against its part
+    candidates : dict   part count -> (N,) labels of the sweep at that count
+        (before the final full-resolution relaxation)
     """
 
     labels: np.ndarray
@@ -52,6 +55,7 @@ class Clustering:
     max_error: np.ndarray
     curvature: np.ndarray
     errors: np.ndarray
+    candidates: dict = None
 
 
 def _edge_list(graph: sp.spmatrix):
@@ -117,6 +121,34 @@ def _grow(seeds: np.ndarray, lengths: sp.csr_matrix, allowed=None) -> np.ndarray
     return lab
 
 
+def seed_growth(data: FitData, seeds: np.ndarray, graph: sp.csr_matrix, *, hops: int = 3, allowed=None):
+    """Region growing driven by the seeds' own rigid motions.
+
+    Every seed's linearized rigid motions (Eq. 12) are fitted to its
+    `hops`-ring, and each point joins the connected part whose seed motion
+    fits it best (:func:`connected_assign`). Unlike a purely geodesic
+    breadth-first search, the parts then meet where the fields stop moving
+    rigidly with either seed, not half-way between the seeds.
+    """
+    _, _, src = csgraph.dijkstra(graph, directed=False, indices=seeds, unweighted=True, limit=hops + 0.5,
+                                 min_only=True, return_predecessors=True)
+    rank = np.full(graph.shape[0], -1, np.int64)
+    rank[seeds] = np.arange(len(seeds))
+    ball = np.where(src >= 0, rank[np.maximum(src, 0)], -1)
+    X = fit_parts(data, ball, len(seeds))
+    return connected_assign(local_errors(data, X), seeds, graph, allowed=allowed)
+
+
+def boundary_depth(labels: np.ndarray, graph: sp.csr_matrix) -> np.ndarray:
+    """Hops from every point to the nearest point with a neighbour in another part."""
+    rows, cols = _edge_list(graph)
+    cut = labels[rows] != labels[cols]
+    border = np.unique(rows[cut])
+    if not len(border):
+        return np.full(len(labels), np.inf)
+    return csgraph.dijkstra(graph, directed=False, indices=border, unweighted=True, min_only=True)
+
+
 def lloyd(
     data: FitData,
     labels: np.ndarray,
@@ -125,26 +157,29 @@ def lloyd(
     *,
     iterations: int = 8,
     allowed: np.ndarray | None = None,
-    trim: float | None = None,
+    core: float | None = None,
 ):
     """Lloyd relaxation of a segmentation under the local errors (Eq. 12).
+
+    Each step fits every part's linearized rigid motions, then moves every
+    point to the part that fits it best (keeping parts connected). With
+    `core`, the fits of a step use only that fraction of each part's points
+    farthest from its boundary: points on the wrong side of a misplaced
+    boundary then no longer pull their part's motion towards themselves, and
+    the boundary can move to where the motions really change. The returned
+    errors are always those of fits to whole parts.
 
     Returns ``(labels, seeds, errors)`` with ``errors`` each point's error
     against its own part.
     """
     J = len(seeds)
-    core = allowed
     for _ in range(iterations):
-        X = fit_parts(data, labels, J, mask=core)
+        mask = allowed
+        if core is not None and J > 1:
+            deep = _part_core(-boundary_depth(labels, graph), labels, J, core)
+            mask = deep if allowed is None else deep & allowed
+        X = fit_parts(data, labels, J, mask=mask)
         L = local_errors(data, X)
-        if trim is not None:
-            # fit the next transforms to each part's core only (the points it
-            # fits best), so that points near a misplaced boundary do not
-            # drag the fits towards it: a trimmed Lloyd step
-            own = np.where(labels >= 0, L[np.arange(len(labels)), np.maximum(labels, 0)], np.inf)
-            core = _part_core(own, labels, J, trim)
-            if allowed is not None:
-                core &= allowed
         new = connected_assign(L, seeds, graph, allowed=allowed)
         # a seed moves to the point of its part that the part fits best
         Lown = np.where(new >= 0, L[np.arange(len(new)), np.maximum(new, 0)], np.inf)
@@ -193,6 +228,58 @@ def choose_count(counts: np.ndarray, max_error: np.ndarray) -> tuple[int, np.nda
     return int(counts[int(np.nanargmax(curv))]), curv
 
 
+def _new_seed(cand, rigidity, lengths, allowed, *, rule="deepest"):
+    idx = np.flatnonzero(cand)
+    if rule == "rigid":
+        return idx[np.argmin(rigidity[idx])]
+    good = np.flatnonzero(allowed & ~cand)
+    if not len(good):
+        return idx[np.argmin(rigidity[idx])]
+    dist = csgraph.dijkstra(lengths, directed=False, indices=good, min_only=True)
+    d = dist[idx]
+    d[~np.isfinite(d)] = -1.0
+    best = d >= d.max() * (1 - 1e-9)
+    return idx[best][np.argmin(rigidity[idx[best]])]
+
+
+def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule):
+    """Greedy seeding over the part counts ``len(seeds) .. top``: a list of
+    ``(count, labels, seeds, errors)``."""
+    results = []
+    labels = _grow(seeds, lsub, allowed_mask)
+    greedy = seeds.copy()  # the seeds as chosen (Lloyd moves its own copies)
+    while True:
+        labels, seeds, err = lloyd(data, labels, seeds, sub, iterations=iterations, allowed=allowed_mask)
+        if len(seeds) > n_min:
+            # Lloyd stops in local minima: also start from the parts grown by
+            # the greedy seeds' own motions, and keep the lower total error
+            start = seed_growth(data, greedy, sub, allowed=allowed_mask)
+            alt = lloyd(data, start, greedy.copy(), sub, iterations=iterations, allowed=allowed_mask)
+            if alt[2][allowed_mask].sum() < err[allowed_mask].sum():
+                labels, seeds, err = alt
+        results.append((len(seeds), labels, seeds.copy(), err))
+        log.debug("clustering: %d parts, max error %.3g", len(seeds), err[allowed_mask].max())
+        if len(seeds) >= top:
+            break
+        # Sec. 5.2: the new seed has an above-average error (see `seed_rule`)
+        cand = allowed_mask & (err > err[allowed_mask].mean())
+        cand[seeds] = False
+        if not cand.any():
+            break
+        new = _new_seed(cand, rigidity, lsub, allowed_mask, rule=seed_rule)
+        # the new part starts as the share of its old part nearer to it than to
+        # the old part's seed; the rest of the segmentation is kept (a
+        # continuation of the previous count, not a regrowth from scratch)
+        old = labels[new]
+        inside = labels == old
+        pair = _grow(np.array([seeds[old], new]), lsub, inside)
+        labels = labels.copy()
+        labels[pair == 1] = len(seeds)
+        seeds = np.append(seeds, new)
+        greedy = np.append(greedy, new)
+    return results
+
+
 def cluster(
     data: FitData,
     rigidity: np.ndarray,
@@ -203,6 +290,8 @@ def cluster(
     max_parts: int = 20,
     iterations: int = 8,
     allowed: np.ndarray | None = None,
+    seed_rule: str = "deepest",
+    coarse: int | None = 4000,
 ) -> Clustering:
     """Greedy seeding, region growing and Lloyd iterations (Sec. 5.2).
 
@@ -224,6 +313,21 @@ def cluster(
         Lloyd iterations per count.
     allowed : (N,) bool or None
         Cluster only these points (the others get label -1).
+    seed_rule : {"deepest", "rigid"}, default="deepest"
+        Where a new seed goes among the points with an above-average error:
+        ``"rigid"`` is the paper's rule, the smallest local rigidity error
+        ``E_i(U)``; ``"deepest"`` takes the point farthest (along the graph)
+        from every point with a below-average error, the middle of the worst
+        explained region, ties broken by ``E_i(U)``. The default deviates from
+        the paper because ``E_i(U)``, summed over 100 modes with the Eq. 10
+        weights, is dominated by the many higher modes and is nearly flat
+        inside limbs (lowest at free ends), so the paper's rule sends seeds
+        to the tips.
+    coarse : int or None, default=4000
+        With more points than 1.5 x this, the sweep over part counts runs on
+        a well-spread subsample of this size and only the chosen count is
+        relaxed on every point; ``None`` sweeps at full resolution. The error
+        curve is then the subsample's.
 
     Returns
     -------
@@ -254,44 +358,43 @@ def cluster(
         top = max(max_parts, n_min + 2)
     top = int(min(top, allowed_mask.sum()))
     lsub = lengths.multiply(allowed_mask[:, None]).multiply(allowed_mask[None, :]).tocsr()
-    results = []
-    labels = _grow(seeds, lsub, allowed_mask)
-    while True:
-        labels, seeds, err = lloyd(data, labels, seeds, sub, iterations=iterations, allowed=allowed_mask)
-        if len(seeds) > n_min:
-            # Lloyd stops in local minima: also regrow every part from its
-            # seed and relax again; keep whichever has the lower total error
-            alt = lloyd(data, _grow(seeds, lsub, allowed_mask), seeds, sub, iterations=iterations,
-                        allowed=allowed_mask)
-            if alt[2][allowed_mask].sum() < err[allowed_mask].sum():
-                labels, seeds, err = alt
-        results.append((len(seeds), labels, seeds.copy(), err))
-        log.debug("clustering: %d parts, max error %.3g", len(seeds), err[allowed_mask].max())
-        if len(seeds) >= top:
-            break
-        # Sec. 5.2: the new seed has an above-average error and the smallest E_i(U)
-        cand = allowed_mask & (err > err[allowed_mask].mean())
-        cand[seeds] = False
-        if not cand.any():
-            break
-        idx = np.flatnonzero(cand)
-        new = idx[np.argmin(rigidity[idx])]
-        # the new part starts as the share of its old part nearer to it than to
-        # the old part's seed; the rest of the segmentation is kept (a
-        # continuation of the previous count, not a regrowth from scratch)
-        old = labels[new]
-        inside = labels == old
-        pair = _grow(np.array([seeds[old], new]), lsub, inside)
-        labels = labels.copy()
-        labels[pair == 1] = len(seeds)
-        seeds = np.append(seeds, new)
+    n_allowed = int(allowed_mask.sum())
+    if coarse is not None and n_allowed > 1.5 * coarse:
+        # the sweep over part counts runs on a well-spread subsample (one
+        # point per cell of a geodesic Voronoi partition, cells adjacent when
+        # their points are); the chosen count is then relaxed at full resolution
+        sample = np.flatnonzero(allowed_mask)[_voxel_pick(data.P[allowed_mask], coarse)]
+        cell = _grow(sample, lsub, allowed_mask)
+        rows, cols = _edge_list(sub)
+        ok = (cell[rows] >= 0) & (cell[cols] >= 0) & (cell[rows] != cell[cols])
+        ce = np.unique(np.sort(np.column_stack([cell[rows[ok]], cell[cols[ok]]]), axis=1), axis=0)
+        m = len(sample)
+        cg = sp.coo_matrix((np.ones(len(ce)), (ce[:, 0], ce[:, 1])), shape=(m, m))
+        cg = (cg + cg.T).tocsr()
+        dl = np.linalg.norm(data.P[sample][ce[:, 0]] - data.P[sample][ce[:, 1]], axis=1)
+        cl = sp.coo_matrix((np.maximum(dl, 1e-300), (ce[:, 0], ce[:, 1])), shape=(m, m))
+        cl = (cl + cl.T).tocsr()
+        cdata = FitData(data.Q[sample], data.Rk[sample], data.unorm[sample], data.a, data.P[sample], data.U[sample])
+        cseeds = cell[seeds]
+        results = _sweep(cdata, rigidity[sample], cg, cl, np.ones(m, bool), cseeds, n_min, top, iterations, seed_rule)
+    else:
+        results = _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule)
+        sample = None
     counts = np.array([r[0] for r in results])
-    max_error = np.array([r[3][allowed_mask].max() for r in results])
+    max_error = np.array([r[3].max() if sample is not None else r[3][allowed_mask].max() for r in results])
     if n_parts is None:
         chosen, curv = choose_count(counts, max_error)
     else:
         chosen = counts[-1]
         curv = choose_count(counts, max_error)[1]
     k = int(np.flatnonzero(counts == chosen)[0])
+    if sample is not None:
+        candidates = {r[0]: np.where(cell >= 0, r[1][np.maximum(cell, 0)], -1) for r in results}
+    else:
+        candidates = {r[0]: r[1] for r in results}
     _, labels, seeds, err = results[k]
-    return Clustering(labels, seeds, int(chosen), counts, max_error, curv, err)
+    if sample is not None:
+        labels = np.where(cell >= 0, labels[np.maximum(cell, 0)], -1)
+        seeds = sample[seeds]
+        labels, seeds, err = lloyd(data, labels, seeds, sub, iterations=iterations, allowed=allowed_mask)
+    return Clustering(labels, seeds, int(chosen), counts, max_error, curv, err, candidates)
