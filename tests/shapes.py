@@ -85,8 +85,10 @@ def capsule_chain(
 
 
 def limb_star(n_limbs=5, *, body=0.35, length=1.1, radius=0.12, neck=0.5, joint_width=0.06, n_points=6000, rng=0):
-    """A point cloud: a sphere with `n_limbs` capped tubes, narrowing where
-    they meet the body. Returns ``points (N, 3), labels (N,)`` (0 = body)."""
+    """A point cloud: a sphere with `n_limbs` capped tubes, each with a neck
+    (its narrowest ring) just outside the body. Returns ``points (N, 3),
+    labels (N,)``: 0 for the body and the stubs up to the necks, a limb's
+    number beyond its neck."""
     rng = np.random.default_rng(rng)
     # limb directions: spread on the sphere (Fibonacci)
     k = np.arange(n_limbs) + 0.5
@@ -96,7 +98,9 @@ def limb_star(n_limbs=5, *, body=0.35, length=1.1, radius=0.12, neck=0.5, joint_
     start = 0.6 * body
 
     def limb_radius(s):
-        return radius * (1.0 - (1.0 - neck) * np.exp(-(((s - body) / (joint_width * length)) ** 2)))
+        return radius * (1.0 - (1.0 - neck) * np.exp(-(((s - joint) / (joint_width * length)) ** 2)))
+
+    joint = body + 2.0 * joint_width * length
 
     area_body = 4 * np.pi * body**2
     area_limb = 2 * np.pi * radius * (length - start)
@@ -105,7 +109,7 @@ def limb_star(n_limbs=5, *, body=0.35, length=1.1, radius=0.12, neck=0.5, joint_
     nb = int(area_body * dens * 1.4)
     v = rng.standard_normal((nb, 3))
     pb = body * v / np.linalg.norm(v, axis=1, keepdims=True)
-    parts, labels = [pb], [np.zeros(nb, np.int64)]
+    parts, labels, prims = [pb], [np.zeros(nb, np.int64)], [np.zeros(nb, np.int64)]
     for li, d in enumerate(dirs):
         e1 = np.cross(d, [1.0, 0, 0] if abs(d[0]) < 0.9 else [0, 1.0, 0])
         e1 /= np.linalg.norm(e1)
@@ -122,16 +126,18 @@ def limb_star(n_limbs=5, *, body=0.35, length=1.1, radius=0.12, neck=0.5, joint_
         v[v @ d < 0] -= 2 * np.outer(v[v @ d < 0] @ d, d)
         pc = length * d + radius * v
         parts.append(np.vstack([p, pc]))
-        labels.append(np.full(m + mc, li + 1, np.int64))
+        labels.append(np.where(np.concatenate([s, np.full(mc, length)]) > joint, li + 1, 0))
+        prims.append(np.full(m + mc, li + 1, np.int64))
     pts = np.vstack(parts)
     lab = np.concatenate(labels)
+    prim = np.concatenate(prims)
     # drop points inside another primitive
-    inside_body = (np.linalg.norm(pts, axis=1) < body * 0.999) & (lab > 0)
+    inside_body = (np.linalg.norm(pts, axis=1) < body * 0.999) & (prim > 0)
     keep = ~inside_body
     for li, d in enumerate(dirs):
         s = pts @ d
         radial = np.linalg.norm(pts - s[:, None] * d, axis=1)
-        inside = (s > start) & (s < length) & (radial < limb_radius(s) * 0.999) & (lab != li + 1)
+        inside = (s > start) & (s < length) & (radial < limb_radius(s) * 0.999) & (prim != li + 1)
         keep &= ~inside
     return pts[keep], lab[keep]
 

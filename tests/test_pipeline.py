@@ -7,36 +7,35 @@ from modalparts import InputError, Shape, decompose
 
 from shapes import agreement, capsule_chain, limb_star, rigid_motion
 
-KNOWN_WEAK = "initial decomposition (Sec. 5) misplaces a boundary here; see the issue note"
-
-
-def chain(n):
-    p, f, lab = capsule_chain(n)
+def chain(n, **kw):
+    p, f, lab = capsule_chain(n, **kw)
     return Shape(p, f), lab
 
 
-@pytest.mark.parametrize(
-    "n",
-    [3] + [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=KNOWN_WEAK)) for n in (4, 5)],
-)
-def test_capsule_chain_given_count(n):
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_capsule_chain_given_and_automatic_count(n):
     shape, lab = chain(n)
-    dec = decompose(shape, n_parts=n)
-    assert dec.n_parts == n
+    given = decompose(shape, n_parts=n)
+    assert given.n_parts == n
+    assert agreement(given.labels, lab) >= 0.95
+    auto = decompose(shape)
+    assert auto.n_parts == n
+    assert agreement(auto.labels, lab) >= 0.95
+
+
+@pytest.mark.parametrize("bend, scale", [(60.0, 1.0), (-20.0, 0.01), (10.0, 100.0)])
+def test_capsule_chain_other_poses_and_sizes(bend, scale):
+    p, f, lab = capsule_chain(4, bend=bend)
+    dec = decompose(Shape(p * scale, f))
+    assert dec.n_parts == 4
     assert agreement(dec.labels, lab) >= 0.95
 
 
-def test_capsule_chain_automatic_count():
-    shape, lab = chain(3)
-    dec = decompose(shape)
-    assert dec.n_parts == 3
-    assert agreement(dec.labels, lab) >= 0.95
-
-
-@pytest.mark.xfail(strict=True, reason=KNOWN_WEAK)
-def test_limb_star_point_cloud():
-    p, lab = limb_star(4)
-    dec = decompose(Shape(p), n_parts=5)
+@pytest.mark.parametrize("n", [4, 5])
+def test_limb_star_point_cloud(n):
+    p, lab = limb_star(n)
+    dec = decompose(Shape(p))
+    assert dec.n_parts == n + 1
     assert agreement(dec.labels, lab) >= 0.95
 
 
@@ -46,6 +45,14 @@ def test_invariant_to_rigid_motion_and_scale():
     moved = decompose(Shape(rigid_motion(shape.points, scale=7.5), shape.faces), n_parts=3)
     assert agreement(moved.labels, ref.labels) >= 0.99
     assert np.allclose(moved.articulation, ref.articulation, rtol=1e-3)
+
+
+def test_boundary_optimization_keeps_a_valid_partition():
+    shape, lab = chain(4)
+    dec = decompose(shape, n_parts=4, refine=True)
+    assert "boundary" in dec.timings and dec.boundary["groups"] is not None
+    assert set(np.unique(dec.labels)) == set(range(4))
+    assert agreement(dec.labels, lab) >= 0.95
 
 
 def test_result_contents_and_determinism():

@@ -10,7 +10,8 @@ part's linearized rigid motions (Eq. 12), move every point to the part that
 fits it best, and keep each part connected (a piece cut off from its seed
 joins the adjacent part that fits it best). The part count is chosen where
 the discrete curvature of ``log max_i l_i(U)`` as a function of the count
-peaks (Fig. 4).
+peaks (Fig. 4); by default a robust maximum, the 99th percentile (see
+`error_quantile`).
 """
 
 from __future__ import annotations
@@ -41,8 +42,9 @@ class Clustering:
     seeds : (n_parts,) int64
     n_parts : int
     counts : (M,) int64   part counts tried
-    max_error : (M,) float64   ``max_i l_i(U)`` for each count (Fig. 4, bottom)
-    curvature : (M,) float64   discrete curvature of ``log max_error`` (NaN at the ends)
+    peak_error : (M,) float64   the `error_quantile` quantile of ``l_i(U)`` for each
+        count (Fig. 4, bottom; the paper's maximum at quantile 1)
+    curvature : (M,) float64   discrete curvature of ``log peak_error`` (NaN at the ends)
     errors : (N,) float64   each point's error against its part
     candidates : dict   part count -> (N,) labels of the sweep at that count
         (before the final full-resolution relaxation)
@@ -52,7 +54,7 @@ class Clustering:
     seeds: np.ndarray
     n_parts: int
     counts: np.ndarray
-    max_error: np.ndarray
+    peak_error: np.ndarray
     curvature: np.ndarray
     errors: np.ndarray
     candidates: dict = None
@@ -212,19 +214,19 @@ def _part_core(own: np.ndarray, labels: np.ndarray, J: int, fraction: float) -> 
     return mask
 
 
-def choose_count(counts: np.ndarray, max_error: np.ndarray) -> tuple[int, np.ndarray]:
-    """The count at the peak of the discrete curvature of ``log max_error`` (Fig. 4).
+def choose_count(counts: np.ndarray, peak_error: np.ndarray) -> tuple[int, np.ndarray]:
+    """The count at the peak of the discrete curvature of ``log peak_error`` (Fig. 4).
 
     ``curvature[n] = log e[n-1] - 2 log e[n] + log e[n+1]`` (the second
     difference: the count after which the error stops falling steeply).
     Ties go to the smaller count.
     """
-    y = np.log(np.maximum(max_error, 1e-300))
+    y = np.log(np.maximum(peak_error, 1e-300))
     curv = np.full(len(y), np.nan)
     if len(y) >= 3:
         curv[1:-1] = y[:-2] - 2 * y[1:-1] + y[2:]
     if np.all(np.isnan(curv)):
-        return int(counts[-1] if len(counts) < 2 else counts[np.argmin(max_error)]), curv
+        return int(counts[-1] if len(counts) < 2 else counts[np.argmin(peak_error)]), curv
     return int(counts[int(np.nanargmax(curv))]), curv
 
 
@@ -292,6 +294,7 @@ def cluster(
     allowed: np.ndarray | None = None,
     seed_rule: str = "deepest",
     coarse: int | None = 4000,
+    error_quantile: float = 0.99,
 ) -> Clustering:
     """Greedy seeding, region growing and Lloyd iterations (Sec. 5.2).
 
@@ -328,11 +331,20 @@ def cluster(
         a well-spread subsample of this size and only the chosen count is
         relaxed on every point; ``None`` sweeps at full resolution. The error
         curve is then the subsample's.
+    error_quantile : float, default=0.99
+        The curve of Fig. 4 plots this quantile of the points' errors
+        ``l_i(U)``; 1.0 is the paper's maximum. The maximum is one point's
+        value and jumps when a single thin feature (an ear, a finger tip) is
+        cut off; the 99th percentile keeps the knee of the curve where the
+        articulation is. Measured: correct counts on 11 of 12 synthetic
+        shapes (10 with the maximum), PSB dev 0.153 (0.160).
 
     Returns
     -------
     Clustering
     """
+    if not 0.0 < float(error_quantile) <= 1.0:
+        raise InputError(f"`error_quantile` must be in (0, 1], got {error_quantile!r}")
     n = len(rigidity)
     allowed_mask = np.ones(n, bool) if allowed is None else np.asarray(allowed, bool)
     sub = graph.multiply(allowed_mask[:, None]).multiply(allowed_mask[None, :]).tocsr()
@@ -381,12 +393,13 @@ def cluster(
         results = _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule)
         sample = None
     counts = np.array([r[0] for r in results])
-    max_error = np.array([r[3].max() if sample is not None else r[3][allowed_mask].max() for r in results])
+    peak = [r[3] if sample is not None else r[3][allowed_mask] for r in results]
+    peak_error = np.array([np.quantile(e, error_quantile) for e in peak])
     if n_parts is None:
-        chosen, curv = choose_count(counts, max_error)
+        chosen, curv = choose_count(counts, peak_error)
     else:
         chosen = counts[-1]
-        curv = choose_count(counts, max_error)[1]
+        curv = choose_count(counts, peak_error)[1]
     k = int(np.flatnonzero(counts == chosen)[0])
     if sample is not None:
         candidates = {r[0]: np.where(cell >= 0, r[1][np.maximum(cell, 0)], -1) for r in results}
@@ -397,4 +410,4 @@ def cluster(
         labels = np.where(cell >= 0, labels[np.maximum(cell, 0)], -1)
         seeds = sample[seeds]
         labels, seeds, err = lloyd(data, labels, seeds, sub, iterations=iterations, allowed=allowed_mask)
-    return Clustering(labels, seeds, int(chosen), counts, max_error, curv, err, candidates)
+    return Clustering(labels, seeds, int(chosen), counts, peak_error, curv, err, candidates)

@@ -10,6 +10,7 @@ import scipy.sparse as sp
 
 from . import __version__
 from .articulation import articulation, weighted_rigidity
+from .boundary import optimize_boundaries
 from .clustering import cluster
 from .energy import arap_hessian, arap_operators
 from .errors import InputError
@@ -50,6 +51,8 @@ def decompose(
     k: int = 10,
     max_points: int = 20000,
     backend: str = "auto",
+    refine: bool = False,
+    cluster_modes: int | None = 20,
     rng=0,
 ) -> Decomposition:
     """Decompose a shape into near-rigid parts (Sections 4-5 of the paper).
@@ -72,6 +75,14 @@ def decompose(
         Larger inputs are analysed on a well-spread subsample of about this size.
     backend : {"auto", "cholmod", "splu"}, default="auto"
         Sparse factorization of the eigensolver.
+    cluster_modes : int or None, default=20
+        How many of the lowest modes drive the initial clustering (Sec. 5.2);
+        ``None`` uses all. The boundary optimization always uses the span of
+        all modes. See the note in the module docstring.
+    refine : bool, default=False
+        Also run the boundary optimization of Sec. 6.2 (work in progress: it
+        moves few points yet, see modalparts.boundary); ``False`` gives the
+        decomposition of Sec. 5.
     rng : int or numpy.random.Generator, default=0
 
     Returns
@@ -104,13 +115,25 @@ def decompose(
 
     t = time.perf_counter()
     a, E = articulation(ops, modes.vectors)
-    rig = weighted_rigidity(E, a)
-    data = fit_data(prep.points, modes.vectors, a)
+    nc = modes.n_modes if cluster_modes is None else int(min(cluster_modes, modes.n_modes))
+    if nc < 1:
+        raise InputError(f"`cluster_modes` must be a positive integer, got {cluster_modes!r}")
+    rig = weighted_rigidity(E[:, :nc], a[:nc])
+    data = fit_data(prep.points, modes.vectors[:, :nc], a[:nc])
     cl = cluster(data, rig, W, _lengths(prep.points, W), n_parts=n_parts, max_parts=max_parts)
     timings["clustering"] = time.perf_counter() - t
     log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
 
-    labels = cl.labels[prep.vertex_map]
+    point_labels = cl.labels
+    boundary = None
+    if refine and cl.n_parts > 1:
+        t = time.perf_counter()
+        point_labels, sup, groups = optimize_boundaries(ops, prep.points, modes.vectors, a, cl.labels, W)
+        boundary = {"supports": sup, "groups": groups}
+        timings["boundary"] = time.perf_counter() - t
+        changed = int(np.count_nonzero(point_labels != cl.labels))
+        log.info("boundary: %d patch groups, %d points moved, %.2f s", len(groups), changed, timings["boundary"])
+    labels = point_labels[prep.vertex_map]
     flabels = face_labels_from_vertices(shape.faces, labels) if shape.faces is not None else None
     timings["total"] = time.perf_counter() - t_start
     params = {
@@ -122,6 +145,8 @@ def decompose(
         "k": k,
         "max_points": max_points,
         "backend": modes.backend,
+        "refine": refine,
+        "cluster_modes": nc,
         "seed": seed,
         "version": __version__,
     }
@@ -131,7 +156,8 @@ def decompose(
         face_labels=flabels,
         n_parts=cl.n_parts,
         prepared=prep,
-        point_labels=cl.labels,
+        point_labels=point_labels,
+        boundary=boundary,
         modes=modes,
         articulation=a,
         rigidity=rig,

@@ -92,10 +92,10 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
 
     ax = fig.add_subplot(gs[0, 3])
     c = dec.clustering
-    ax.semilogy(c.counts, c.max_error, "o-", color="C0", ms=3)
+    ax.semilogy(c.counts, c.peak_error, "o-", color="C0", ms=3)
     ax.axvline(dec.clustering.n_parts, color="C3", lw=1, ls="--")
     ax.set_xlabel("parts")
-    ax.set_ylabel("max local error", color="C0")
+    ax.set_ylabel("local error (99th percentile)", color="C0")
     ax2 = ax.twinx()
     ax2.plot(c.counts, c.curvature, "s-", color="C1", ms=3)
     ax2.set_ylabel("curvature of log error", color="C1")

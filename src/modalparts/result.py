@@ -36,7 +36,11 @@ class Decomposition:
     rigidity : (n,) float64
         Weighted local rigidity error ``E_i(U)`` of every analysis point (Fig. 3).
     clustering : Clustering
-        Seeds, the error curve and its curvature (Fig. 4).
+        The initial decomposition (Sec. 5): its labels, seeds, the error
+        curve and its curvature (Fig. 4).
+    boundary : dict or None
+        ``{"supports": Supports, "groups": [...]}`` of the boundary
+        optimization (Sec. 6.2), None when it did not run.
     parameters : dict
     timings : dict
         Seconds per stage: ``modes``, ``clustering``, ``total`` and more.
@@ -52,6 +56,7 @@ class Decomposition:
     articulation: np.ndarray
     rigidity: np.ndarray
     clustering: Clustering
+    boundary: dict | None = None
     parameters: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 
@@ -61,6 +66,6 @@ class Decomposition:
         c = self.clustering
         return {
             "counts": c.counts.tolist(),
-            "max_error": c.max_error.tolist(),
+            "peak_error": c.peak_error.tolist(),
             "curvature": [None if np.isnan(v) else float(v) for v in c.curvature],
         }

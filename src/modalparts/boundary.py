@@ -1,0 +1,141 @@
+"""Boundary optimization (Sec. 6.2, Eq. 14).
+
+For every part P_j with ``R_j = max_{i in P_j} l_ij(U)``:
+- its kernel ``K_j = {p_i in P_j : l_ij(U) < R_j / 4}`` (Eq. 14);
+- its support ``R_j``: the points reached from the kernel by breadth-first
+  search without entering another kernel or a point with ``l_ij(U) > 2 R_j``;
+- patch groups: parts whose supports overlap. Each set of parts whose
+  supports share a point is a group; a group contained in a larger one
+  (a pair inside a triple) is dropped, as in the paper.
+For each group the points of its parts are clustered again (Sec. 5.2, Lloyd
+from the current labels) with the fields optimized for the group's region
+(Sec. 6.1) and articulation weights computed there; the rest of the
+segmentation is untouched.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from .clustering import lloyd
+from .energy import ArapOperators
+from .local_modes import local_fields, part_forms
+from .rigid_fit import assigned_errors, fit_data, fit_parts, local_errors
+
+__all__ = ["Supports", "kernels_and_supports", "patch_groups", "optimize_boundaries"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, eq=False)
+class Supports:
+    """Kernels and supports of the parts (Fig. 5a).
+
+    Attributes
+    ----------
+    kernel : (N,) int64   part whose kernel holds the point, -1 if none
+    support : (N, J) bool   ``support[i, j]``: point i is in the support of part j
+    radius : (J,) float64   ``R_j``
+    """
+
+    kernel: np.ndarray
+    support: np.ndarray
+    radius: np.ndarray
+
+
+def kernels_and_supports(L: np.ndarray, labels: np.ndarray, graph: sp.csr_matrix) -> Supports:
+    """Kernels (Eq. 14) and supports from the local errors ``L`` (N, J) of every point to every part."""
+    n, J = L.shape
+    own = L[np.arange(n), labels]
+    R = np.zeros(J)
+    np.maximum.at(R, labels, own)
+    kernel = np.where(own < R[labels] / 4.0, labels, -1)
+    g = sp.csr_matrix(graph)
+    support = np.zeros((n, J), bool)
+    for j in range(J):  # one breadth-first search per part
+        ok = ((kernel == j) | (kernel < 0)) & (L[:, j] <= 2.0 * R[j])
+        sub = g[ok][:, ok]
+        _, comp = csgraph.connected_components(sub, directed=False)
+        idx = np.flatnonzero(ok)
+        hit = np.unique(comp[kernel[idx] == j])
+        support[idx[np.isin(comp, hit)], j] = True
+    return Supports(kernel, support, R)
+
+
+def patch_groups(support: np.ndarray) -> list[tuple[int, ...]]:
+    """Maximal sets of parts whose supports share a point (pairs merged into
+    triples and larger where supports meet), sorted."""
+    multi = support[support.sum(axis=1) >= 2]
+    if not len(multi):
+        return []
+    sets = {tuple(np.flatnonzero(r)) for r in np.unique(multi, axis=0)}
+    groups = [s for s in sets if not any(set(s) < set(t) for t in sets)]
+    return sorted(groups, key=lambda s: (len(s), s))
+
+
+def optimize_boundaries(
+    ops: ArapOperators,
+    points: np.ndarray,
+    U: np.ndarray,
+    a: np.ndarray,
+    labels: np.ndarray,
+    graph: sp.csr_matrix,
+    *,
+    iterations: int = 8,
+):
+    """Re-cluster every patch group with its own fields (Sec. 6.2).
+
+    Parameters
+    ----------
+    ops : ArapOperators
+    points : (N, 3) float64
+    U : (3N, K) float64   global modes
+    a : (K,) float64   their articulation weights
+    labels : (N,) int64   the initial decomposition (every point labelled)
+    graph : (N, N) sparse   neighbourhood graph
+
+    Returns
+    -------
+    labels : (N,) int64
+    supports : Supports   kernels and supports of the initial parts
+    groups : list of tuples
+    """
+    labels = np.asarray(labels).copy()
+    J = int(labels.max()) + 1
+    data = fit_data(points, U, a)
+    L = local_errors(data, fit_parts(data, labels, J))
+    sup = kernels_and_supports(L, labels, graph)
+    groups = patch_groups(sup.support)
+    A, S = part_forms(ops, U, labels, J)
+    g = sp.csr_matrix(graph)
+    for group in groups:
+        region = np.isin(labels, group)
+        if region.sum() < 12:
+            continue
+        lf = local_fields(ops, U, region, A[list(group)].sum(0), S[list(group)].sum(0))
+        if len(lf.kappa) < 2:
+            continue
+        gdata = fit_data(points, lf.fields, lf.articulation)
+        local = np.full(len(labels), -1, np.int64)
+        for k, j in enumerate(group):
+            local[labels == j] = k
+        # seeds: each part's best-fitting kernel point (any of its points if no kernel)
+        gL = local_errors(gdata, fit_parts(gdata, local, len(group)))
+        seeds = []
+        for k, j in enumerate(group):
+            cand = np.flatnonzero((sup.kernel == j) & region)
+            if not len(cand):
+                cand = np.flatnonzero(local == k)
+            seeds.append(cand[np.argmin(gL[cand, k])])
+        seeds = np.array(seeds)
+        before = assigned_errors(gdata, fit_parts(gdata, local, len(group)), local)[region].sum()
+        new, _, err = lloyd(gdata, local, seeds, g, iterations=iterations, allowed=region)
+        if (new[region] < 0).any() or err[region].sum() > before:
+            continue  # keep the old boundary if the local clustering is no better
+        labels[region] = np.asarray(group)[new[region]]
+    return labels, sup, groups

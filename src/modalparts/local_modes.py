@@ -1,0 +1,127 @@
+"""Locally optimized deformation fields (Sec. 6.1, Eq. 13).
+
+For a region of interest I, the fields of the span of the global modes U
+with the least energy inside I, whatever they do elsewhere:
+
+    U^T H_I U x = kappa U^T S_I U x                                   (Eq. 13)
+
+with ``H_I`` the Hessian of ``E_I(u) = sum_{i in I} E_i(u)`` (the energy terms
+of the points of I, Eq. 1/8) and ``S_I`` the selection of the points of I.
+Both reduced matrices are additive over points, so they are formed once per
+part (:func:`part_forms`) and summed for any union of parts.
+
+Choices the paper leaves open:
+- ``U^T S_I U`` is singular when I is small (fewer than K/3 points, or
+  fields that vanish on I): the problem is solved on the range of that
+  matrix (eigenvalues above 1e-10 of its largest), so every field has unit
+  norm on I.
+- Fields rigid on I (``kappa`` below 1e-6 of the largest ``kappa``) carry no
+  information about a partition of I and would get an unbounded articulation
+  weight; they are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from .articulation import articulation
+from .energy import ArapOperators
+
+__all__ = ["LocalFields", "part_forms", "local_fields"]
+
+
+@dataclass(frozen=True, eq=False)
+class LocalFields:
+    """Fields optimized for a region.
+
+    Attributes
+    ----------
+    kappa : (M,) float64   generalized eigenvalues, ascending (``kappa_1`` first)
+    fields : (3N, M) float64   ``z_k = U x_k``, unit norm on the region
+    articulation : (M,) float64   Eq. 10 weights computed on the region only
+    rigidity : (N, M) float64   Eq. 8 errors of the fields
+    region : (N,) bool
+    """
+
+    kappa: np.ndarray
+    fields: np.ndarray
+    articulation: np.ndarray
+    rigidity: np.ndarray
+    region: np.ndarray
+
+
+def part_forms(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, n_parts: int, *, chunk: int = 20000):
+    """Per part j the reduced matrices ``U^T H_Pj U`` and ``U^T S_Pj U``: two (J, K, K) arrays.
+
+    ``U^T H_I U = 2 [sum_{i in I, j in N_i} w_ij dU_ij^T dU_ij - sum_{i in I} B_i^T C_i^+ B_i]``
+    with ``dU_ij = U_i - U_j`` (3 x K) and ``B_i = (G U)_i`` (Eq. 3-7).
+    """
+    n = ops.n
+    K = U.shape[1]
+    U3 = U.reshape(n, 3, K)
+    A = np.zeros((n_parts, K, K))
+    S = np.zeros((n_parts, K, K))
+    # sum_j w |dU|^2 over directed edges, grouped by the part of their source
+    elab = labels[ops.rows]
+    order = np.argsort(elab, kind="stable")
+    for c0 in range(0, len(order), chunk):
+        e = order[c0 : c0 + chunk]
+        D = np.sqrt(ops.w[e])[:, None, None] * (U3[ops.rows[e]] - U3[ops.cols[e]])
+        lab = elab[e]
+        for j in np.unique(lab):
+            if j < 0:
+                continue
+            Dj = D[lab == j].reshape(-1, K)
+            A[j] += Dj.T @ Dj
+    B = (ops.G @ U).reshape(n, 3, K)
+    CB = np.einsum("nab,nbk->nak", ops.Cpinv, B)
+    for j in range(n_parts):
+        idx = np.flatnonzero(labels == j)
+        if not len(idx):
+            continue
+        A[j] -= B[idx].reshape(-1, K).T @ CB[idx].reshape(-1, K)
+        Uj = U3[idx].reshape(-1, K)
+        S[j] = Uj.T @ Uj
+    return 2.0 * A, S
+
+
+def local_fields(
+    ops: ArapOperators,
+    U: np.ndarray,
+    region: np.ndarray,
+    A: np.ndarray,
+    S: np.ndarray,
+    *,
+    n_fields: int | None = None,
+) -> LocalFields:
+    """Solve Eq. 13 for a region given its reduced matrices.
+
+    Parameters
+    ----------
+    ops : ArapOperators
+    U : (3N, K) float64   global modes
+    region : (N,) bool   the region I
+    A, S : (K, K) float64   ``U^T H_I U`` and ``U^T S_I U`` (sums of :func:`part_forms`)
+    n_fields : int or None   keep this many lowest fields (default: all)
+
+    Returns
+    -------
+    LocalFields
+    """
+    A = 0.5 * (A + A.T)
+    S = 0.5 * (S + S.T)
+    b, V = np.linalg.eigh(S)
+    keep = b > 1e-10 * max(b[-1], 1e-300)
+    T = V[:, keep] / np.sqrt(b[keep])
+    kappa, Y = sla.eigh(T.T @ A @ T)
+    X = T @ Y
+    ok = kappa > 1e-6 * max(abs(kappa).max(), 1e-300)
+    kappa, X = kappa[ok], X[:, ok]
+    if n_fields is not None:
+        kappa, X = kappa[:n_fields], X[:, :n_fields]
+    Z = U @ X
+    a, E = articulation(ops, Z, mask=region)
+    return LocalFields(kappa, Z, a, E, np.asarray(region, bool))
