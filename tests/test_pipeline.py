@@ -7,6 +7,7 @@ from modalparts import InputError, Shape, decompose
 
 from shapes import agreement, capsule_chain, limb_star, rigid_motion
 
+
 def chain(n, **kw):
     p, f, lab = capsule_chain(n, **kw)
     return Shape(p, f), lab
