@@ -30,6 +30,7 @@ the exact inverse as preconditioner needs 1800 solves. ARPACK, with about
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from dataclasses import dataclass
@@ -39,7 +40,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse import csgraph
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController, threadpool_limits
 
 from .errors import InputError, SolverError
 
@@ -157,9 +158,21 @@ def factorize(A: sp.spmatrix, backend: str = "auto"):
     raise InputError(f"unknown backend {backend!r}; choose 'auto', 'cholmod' or 'splu'")
 
 
+def _solver_blas_single_threaded():
+    """Limit to one thread every BLAS that numpy's and scipy's own wheels do
+    not bring (CHOLMOD's system OpenBLAS): the solves stay single-threaded and
+    no second pool spins against ARPACK's, which keeps its threads."""
+    controller = ThreadpoolController()
+    own = {"libscipy_openblas"}
+    others = [lib.filepath for lib in controller.lib_controllers if lib.user_api == "blas" and lib.prefix not in own]
+    if not others:
+        return contextlib.nullcontext()
+    return controller.select(filepath=others).limit(limits=1)
+
+
 def _normalize_signs(V: np.ndarray) -> np.ndarray:
     """Make each column's largest-magnitude entry positive (deterministic signs)."""
-    idx = np.argmax(np.abs(V), axis=0)
+    idx = np.argmax(np.abs(V.T), axis=1)  # rows of V.T are contiguous
     s = np.sign(V[idx, np.arange(V.shape[1])])
     s[s == 0] = 1.0
     return V * s
@@ -243,6 +256,7 @@ def compute_modes(
         A = (H - shift * sp.eye(dim, format="csr")).tocsc()
         with threadpool_limits(limits=1, user_api="blas"):
             solve, backend_used = factorize(A, backend)
+        with _solver_blas_single_threaded():
 
             def opinv(x):
                 x = x - Z @ (Z.T @ x)
