@@ -96,3 +96,29 @@ def test_bad_parameters():
         decompose(shape, n_modes=-3)
     with pytest.raises(InputError, match="max_parts"):
         decompose(shape, max_parts=1)
+
+
+def test_disconnected_pieces_get_their_own_parts():
+    p1, f1, l1 = capsule_chain(2)
+    p2, f2, l2 = capsule_chain(3)
+    p = np.vstack([p1, p2 + [0.0, 6.0, 0.0]])
+    f = np.vstack([f1, f2 + len(p1)])
+    truth = np.concatenate([l1, l2 + 2])
+    dec = decompose(Shape(p, f), n_parts=5)
+    assert dec.modes.n_components == 2 and dec.modes.nullity == 12
+    assert agreement(dec.labels, truth) >= 0.95
+    # with the automatic count too, no part spans both pieces
+    auto = decompose(Shape(p, f))
+    first = set(np.unique(auto.labels[: len(p1)]))
+    assert first and not first & set(np.unique(auto.labels[len(p1) :]))
+
+
+def test_tiny_pieces_are_labelled_by_their_nearest_point():
+    p, f, lab = capsule_chain(3)
+    crumb = np.array([[0.0, 0.0, 2.0], [0.01, 0.0, 2.0], [0.0, 0.01, 2.0]])
+    pp = np.vstack([p, crumb])
+    ff = np.vstack([f, [[len(p), len(p) + 1, len(p) + 2]]])
+    dec = decompose(Shape(pp, ff), n_parts=3)
+    assert dec.labels.shape == (len(pp),)
+    assert agreement(dec.labels[: len(p)], lab) >= 0.95
+    assert any("small pieces" in n for n in dec.prepared.notes)

@@ -1,4 +1,16 @@
-"""decompose(): the one place that chains the stages of the paper."""
+"""decompose(): the one place that chains the stages of the paper.
+
+Deviation from the paper, measured: the initial clustering (Sec. 5.2) is
+driven by the lowest ``cluster_modes=20`` of the ``n_modes=100`` modes. The
+local error ``l_ij(U)`` summed over all 100 modes with the Eq. 10 weights is
+dominated by the many higher modes, which no piecewise rigid motion fits:
+inside a part the smallest error is then 60% of the largest (capsule chain,
+3 parts), boundaries drift into the joints' necks and the error curve of
+Fig. 4 has no knee. With the 20 lowest modes: synthetic chains and stars
+within 95% of their true parts with the right count (82-95% with 100), PSB
+dev 1 - Rand 0.153 against 0.230. All modes are still computed, and the
+span of all of them is what the locally optimized fields of Sec. 6 use.
+"""
 
 from __future__ import annotations
 
@@ -77,8 +89,8 @@ def decompose(
         Sparse factorization of the eigensolver.
     cluster_modes : int or None, default=20
         How many of the lowest modes drive the initial clustering (Sec. 5.2);
-        ``None`` uses all. The boundary optimization always uses the span of
-        all modes. See the note in the module docstring.
+        ``None`` uses all (the paper). The boundary optimization uses the
+        span of all modes. See the module docstring for why.
     refine : bool, default=False
         Also run the boundary optimization of Sec. 6.2 (work in progress: it
         moves few points yet, see modalparts.boundary); ``False`` gives the
