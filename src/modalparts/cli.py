@@ -59,6 +59,8 @@ def _add_decompose_options(p):
     p.add_argument("--k", type=_positive_int, default=10, help="neighbour count for --neighborhood knn")
     p.add_argument("--max-points", type=_positive_int, default=20000, metavar="N", help="analysis cap (default 20000)")
     p.add_argument("--backend", choices=("auto", "cholmod", "splu"), default="auto", help="sparse factorization")
+    p.add_argument("--cluster-modes", type=_positive_int, default=20, metavar="N",
+                   help="lowest modes that drive the initial clustering (default 20)")
     p.add_argument("--no-preview", action="store_true", help="skip preview.png")
 
 
@@ -126,6 +128,7 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
         k=args.k,
         max_points=args.max_points,
         backend=args.backend,
+        cluster_modes=args.cluster_modes,
         rng=args.seed,
     )
     files = write_outputs(dec, outdir, preview=not args.no_preview)
