@@ -77,13 +77,15 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     fig = plt.figure(figsize=(16, 9), dpi=100)
     gs = fig.add_gridspec(2, 4, height_ratios=[1.25, 1])
     colors = part_colors(dec.n_parts)
-    ax = fig.add_subplot(gs[0, :2])
     big = shape.faces is not None and len(shape.faces) > MAX_DRAWN_FACES
-    if big or shape.faces is None and len(shape.points) > 200000:
-        draw_shape(ax, prep.points, prep.faces, colors[dec.point_labels], frame)
-    else:
-        draw_shape(ax, shape.points, shape.faces, colors[dec.labels], frame)
-    ax.set_title(f"{shape.name}: {dec.n_parts} parts", fontsize=12)
+    back = frame * np.array([[-1.0], [1.0], [-1.0]])  # the other side: turned about screen-y
+    for col, (fr, side) in enumerate([(frame, "front"), (back, "back")]):
+        ax = fig.add_subplot(gs[0, col])
+        if big or shape.faces is None and len(shape.points) > 200000:
+            draw_shape(ax, prep.points, prep.faces, colors[dec.point_labels], fr)
+        else:
+            draw_shape(ax, shape.points, shape.faces, colors[dec.labels], fr)
+        ax.set_title(f"{shape.name}: {dec.n_parts} parts ({side})", fontsize=11)
 
     ax = fig.add_subplot(gs[0, 2])
     rig = np.log10(np.maximum(dec.rigidity, 1e-300))
