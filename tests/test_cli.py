@@ -43,6 +43,15 @@ def test_decompose_writes_every_output(tube_file, tmp_path, capsys):
     assert "modes" in err and "Traceback" not in err
 
 
+def test_stiffness_file(tube_file, tmp_path):
+    n = len(trimesh.load(tube_file, process=False).vertices)
+    np.save(tmp_path / "s.npy", np.full(n, 2.0))
+    out = tmp_path / "o"
+    assert main(["-q", "decompose", str(tube_file), "-o", str(out), "--modes", "20", "--parts", "2",
+                 "--stiffness", str(tmp_path / "s.npy"), "--no-preview"]) == 0
+    assert json.loads((out / "summary.json").read_text())["parameters"]["stiffness"] is True
+
+
 def test_default_output_folder_beside_input(tube_file, tmp_path):
     src = tmp_path / "x.obj"
     src.write_bytes(tube_file.read_bytes())
@@ -62,6 +71,8 @@ def test_default_output_folder_beside_input(tube_file, tmp_path):
         (["decompose", "{tube}", "--neighborhood", "cube"], "invalid choice"),
         (["decompose", "{tube}", "--neighborhood", "ring", "--radius", "-1"], "positive number"),
         (["decompose", "{tmp}/flat.off"], "zero area"),
+        (["decompose", "{tube}", "--stiffness", "{tmp}/missing.txt"], "no such stiffness file"),
+        (["decompose", "{tube}", "--stiffness", "{tmp}/few.xyz"], "one value per input vertex"),
     ],
 )
 def test_bad_input_one_line_exit_2(tube_file, tmp_path, args, message):

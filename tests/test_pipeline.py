@@ -122,3 +122,21 @@ def test_tiny_pieces_are_labelled_by_their_nearest_point():
     assert dec.labels.shape == (len(pp),)
     assert agreement(dec.labels[: len(p)], lab) >= 0.95
     assert any("small pieces" in n for n in dec.prepared.notes)
+
+
+def test_stiffness_moves_the_cut_to_the_softened_band():
+    # a straight tube without necks: no joint of its own
+    p, f, _ = capsule_chain(2, bend=0.0, neck=1.0)
+    for x0 in (0.45, 1.5):
+        band = np.abs(p[:, 0] - x0) < 0.05
+        s = np.where(band, 0.05, 1.0)
+        away = np.abs(p[:, 0] - x0) > 0.1
+        side = (p[:, 0] < x0).astype(int)
+        soft = decompose(Shape(p, f), n_parts=2, stiffness=s)
+        assert agreement(soft.labels[away], side[away]) >= 0.99
+        plain = decompose(Shape(p, f), n_parts=2)
+        assert agreement(plain.labels[away], side[away]) < 0.9  # the test can fail without stiffness
+    with pytest.raises(InputError, match="one value per input vertex"):
+        decompose(Shape(p, f), stiffness=np.ones(3))
+    with pytest.raises(InputError, match="positive"):
+        decompose(Shape(p, f), stiffness=-np.ones(len(p)))

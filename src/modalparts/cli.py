@@ -61,6 +61,8 @@ def _add_decompose_options(p):
     p.add_argument("--backend", choices=("auto", "cholmod", "splu"), default="auto", help="sparse factorization")
     p.add_argument("--cluster-modes", type=_positive_int, default=20, metavar="N",
                    help="lowest modes that drive the initial clustering (default 20)")
+    p.add_argument("--stiffness", metavar="FILE",
+                   help="per-vertex stiffness (text or .npy, one positive value per input vertex)")
     p.add_argument("--no-preview", action="store_true", help="skip preview.png")
 
 
@@ -111,6 +113,19 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     return [outdir / n for n in names]
 
 
+def _read_stiffness(path):
+    import numpy as np
+
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"no such stiffness file: {p}")
+    try:
+        values = np.load(p, allow_pickle=False) if p.suffix.lower() == ".npy" else np.loadtxt(p, ndmin=1)
+    except ValueError as exc:
+        raise InputError(f"cannot read stiffness file {p.name}: {exc}") from None
+    return np.asarray(values, dtype=float).ravel()
+
+
 def _run_decompose(args, input_path: Path, outdir: Path) -> int:
     from .pipeline import decompose
     from .shape import load
@@ -118,8 +133,10 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
     shape = load(input_path)
     log.info("loaded %s: %d points, %s faces", input_path.name, len(shape.points),
              "no" if shape.faces is None else len(shape.faces))
+    stiffness = _read_stiffness(args.stiffness) if args.stiffness else None
     dec = decompose(
         shape,
+        stiffness=stiffness,
         n_modes=args.modes,
         n_parts=args.parts,
         max_parts=args.max_parts,

@@ -46,6 +46,18 @@ def face_labels_from_vertices(faces: np.ndarray, labels: np.ndarray) -> np.ndarr
     return out
 
 
+def stiffness_per_point(stiffness, vertex_map: np.ndarray, n_points: int) -> np.ndarray:
+    """Average a per-input-vertex stiffness over the input vertices of each analysis point."""
+    s = np.asarray(stiffness, dtype=np.float64).ravel()
+    if s.shape != vertex_map.shape:
+        raise InputError(f"`stiffness` needs one value per input vertex ({len(vertex_map)}), got {s.size}")
+    if not np.isfinite(s).all() or (s <= 0).any():
+        raise InputError("`stiffness` values must be positive and finite")
+    total = np.bincount(vertex_map, weights=s, minlength=n_points)
+    count = np.bincount(vertex_map, minlength=n_points)
+    return total / np.maximum(count, 1)
+
+
 def _lengths(points: np.ndarray, W: sp.spmatrix) -> sp.csr_matrix:
     c = sp.coo_matrix(W)
     d = np.linalg.norm(points[c.row] - points[c.col], axis=1)
@@ -65,6 +77,7 @@ def decompose(
     backend: str = "auto",
     refine: bool = False,
     cluster_modes: int | None = 20,
+    stiffness=None,
     rng=0,
 ) -> Decomposition:
     """Decompose a shape into near-rigid parts (Sections 4-5 of the paper).
@@ -91,6 +104,10 @@ def decompose(
         How many of the lowest modes drive the initial clustering (Sec. 5.2);
         ``None`` uses all (the paper). The boundary optimization uses the
         span of all modes. See the module docstring for why.
+    stiffness : (N,) float or None, default=None
+        Per input vertex, a positive factor on the energy weights of its
+        edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
+        decomposition should cut.
     refine : bool, default=False
         Also run the boundary optimization of Sec. 6.2 (work in progress: it
         moves few points yet, see modalparts.boundary); ``False`` gives the
@@ -115,7 +132,10 @@ def decompose(
     prep = prepare(shape, max_points=max_points)
     for note in prep.notes:
         log.info("input: %s", note)
-    W = neighborhood(prep.points, prep.faces, kind=neighborhood_kind, radius=radius, k=k)
+    point_stiffness = None
+    if stiffness is not None:
+        point_stiffness = stiffness_per_point(stiffness, prep.vertex_map, len(prep.points))
+    W = neighborhood(prep.points, prep.faces, kind=neighborhood_kind, radius=radius, k=k, stiffness=point_stiffness)
     ops = arap_operators(prep.points, W)
     H = arap_hessian(prep.points, W, ops=ops)
     timings["hessian"] = time.perf_counter() - t
@@ -159,6 +179,7 @@ def decompose(
         "backend": modes.backend,
         "refine": refine,
         "cluster_modes": nc,
+        "stiffness": stiffness is not None,
         "seed": seed,
         "version": __version__,
     }
