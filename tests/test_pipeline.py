@@ -140,3 +140,16 @@ def test_stiffness_moves_the_cut_to_the_softened_band():
         decompose(Shape(p, f), stiffness=np.ones(3))
     with pytest.raises(InputError, match="positive"):
         decompose(Shape(p, f), stiffness=-np.ones(len(p)))
+
+
+def test_hierarchy_returns_a_consistent_tree():
+    shape, _ = chain(3)
+    dec = decompose(shape, n_parts=2, n_modes=40, hierarchy=True)
+    tree = dec.hierarchy
+    assert tree and {n["depth"] for n in tree} >= {0}
+    leaves = [n for n in tree if n["part"] >= 0]
+    assert sorted(n["part"] for n in leaves) == list(range(dec.n_parts))
+    assert sum(n["size"] for n in leaves) == len(dec.prepared.points)
+    ids = {n["id"] for n in tree}
+    assert all(n["parent"] is None or n["parent"] in ids for n in tree)
+    assert "hierarchy" in dec.timings

@@ -26,6 +26,7 @@ from .boundary import optimize_boundaries
 from .clustering import cluster
 from .energy import arap_hessian, arap_operators
 from .errors import InputError
+from .hierarchy import hierarchical_refinement
 from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
@@ -76,6 +77,7 @@ def decompose(
     max_points: int = 20000,
     backend: str = "auto",
     refine: bool = False,
+    hierarchy: bool = False,
     cluster_modes: int | None = 20,
     stiffness=None,
     rng=0,
@@ -104,6 +106,9 @@ def decompose(
         How many of the lowest modes drive the initial clustering (Sec. 5.2);
         ``None`` uses all (the paper). The boundary optimization uses the
         span of all modes. See the module docstring for why.
+    hierarchy : bool, default=False
+        Refine every part hierarchically (Sec. 6.3), stopping where
+        ``kappa_1 > lambda_Nt`` (work in progress, opt-in).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
@@ -165,6 +170,17 @@ def decompose(
         timings["boundary"] = time.perf_counter() - t
         changed = int(np.count_nonzero(point_labels != cl.labels))
         log.info("boundary: %d patch groups, %d points moved, %.2f s", len(groups), changed, timings["boundary"])
+    tree = None
+    if hierarchy:
+        t = time.perf_counter()
+        point_labels, nodes = hierarchical_refinement(
+            ops, prep.points, modes.vectors, float(modes.values[-1]), point_labels, W, _lengths(prep.points, W),
+            cluster_modes=nc,
+        )
+        tree = [n.as_dict() for n in nodes]
+        timings["hierarchy"] = time.perf_counter() - t
+        log.info("hierarchy: %d parts, %d nodes, %.2f s", int(point_labels.max()) + 1, len(nodes),
+                 timings["hierarchy"])
     labels = point_labels[prep.vertex_map]
     flabels = face_labels_from_vertices(shape.faces, labels) if shape.faces is not None else None
     timings["total"] = time.perf_counter() - t_start
@@ -178,6 +194,7 @@ def decompose(
         "max_points": max_points,
         "backend": modes.backend,
         "refine": refine,
+        "hierarchy": hierarchy,
         "cluster_modes": nc,
         "stiffness": stiffness is not None,
         "seed": seed,
@@ -187,10 +204,11 @@ def decompose(
         shape=shape,
         labels=labels,
         face_labels=flabels,
-        n_parts=cl.n_parts,
+        n_parts=int(point_labels.max()) + 1,
         prepared=prep,
         point_labels=point_labels,
         boundary=boundary,
+        hierarchy=tree,
         modes=modes,
         articulation=a,
         rigidity=rig,

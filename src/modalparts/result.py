@@ -41,6 +41,9 @@ class Decomposition:
     boundary : dict or None
         ``{"supports": Supports, "groups": [...]}`` of the boundary
         optimization (Sec. 6.2), None when it did not run.
+    hierarchy : list of dict or None
+        The refinement tree (Sec. 6.3): ``id, parent, depth, kappa1, size,
+        part`` per node; None when it did not run.
     parameters : dict
     timings : dict
         Seconds per stage: ``modes``, ``clustering``, ``total`` and more.
@@ -57,6 +60,7 @@ class Decomposition:
     rigidity: np.ndarray
     clustering: Clustering
     boundary: dict | None = None
+    hierarchy: list | None = None
     parameters: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
 
