@@ -94,3 +94,41 @@ def test_bad_input_one_line_exit_2(tube_file, tmp_path, args, message):
 def test_no_command_prints_help():
     r = subprocess.run([sys.executable, "-m", "modalparts"], capture_output=True, text=True)
     assert r.returncode == 2 and "decompose" in r.stderr
+
+
+def test_refine_splits_one_part_without_recomputing_modes(tmp_path):
+    from shapes import agreement
+
+    p, f, lab = capsule_chain(4)
+    src = tmp_path / "chain.obj"
+    trimesh.Trimesh(p, f, process=False).export(src)
+    out = tmp_path / "out"
+    assert main(["-q", "decompose", str(src), "-o", str(out), "--parts", "2", "--no-preview"]) == 0
+    before = np.loadtxt(out / "labels.txt", dtype=int)
+    for part in (0, 1):
+        assert main(["-q", "refine", str(out), "--part", str(part), "--parts", "2"]) == 0
+    labels = np.loadtxt(out / "labels.txt", dtype=int)
+    assert agreement(labels, lab) >= 0.95
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n_parts"] == 4 and len(summary["refinements"]) == 2
+    assert np.loadtxt(out / "faces.seg", dtype=int).shape == (len(f),)
+    assert (out / "preview.png").exists()
+    # a refined part only splits: points of different old parts never merge
+    for new in np.unique(labels):
+        assert len(np.unique(before[labels == new])) == 1
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [(["refine", "{tmp}"], "holds no modes.npz"), (["refine", "{out}", "--part", "7"], "part id in 0..1")],
+)
+def test_refine_bad_input(tube_file, tmp_path, args, message):
+    out = tmp_path / "done"
+    assert main(["-q", "decompose", str(tube_file), "-o", str(out), "--parts", "2", "--modes", "20",
+                 "--no-preview"]) == 0
+    argv = [a.format(tmp=tmp_path, out=out) for a in args]
+    if "--part" not in argv:
+        argv += ["--part", "0"]
+    r = subprocess.run([sys.executable, "-m", "modalparts", *argv], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and message in r.stderr.strip().splitlines()[-1], r.stderr
+    assert "Traceback" not in r.stderr

@@ -75,6 +75,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("decompose", help="decompose a mesh or point cloud file")
     p.add_argument("input", help="mesh (OBJ OFF PLY STL glTF GLB) or point cloud (PLY XYZ PTS NPY)")
     _add_decompose_options(p)
+    r = sub.add_parser("refine", help="split one part of an earlier result (reuses OUTDIR/modes.npz)")
+    r.add_argument("outdir", help="a folder written by 'modalparts decompose'")
+    r.add_argument("--part", type=int, required=True, metavar="ID", help="the part to split")
+    r.add_argument("--parts", type=_positive_int, metavar="K", help="split into K parts (default: automatic)")
+    r.add_argument("--no-preview", action="store_true", help="skip preview.png")
     d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
     _add_decompose_options(d)
     return parser
@@ -84,6 +89,7 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     """Write every output into `outdir`, atomically: all files go to a
     temporary folder first and are moved in at the end, summary.json last."""
     from .export import part_colors, write_labels, write_ply, write_seg, write_summary
+    from .export.state import save_state
     from .render import preview as render_preview
 
     outdir.mkdir(parents=True, exist_ok=True)
@@ -97,6 +103,8 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
             names.append("faces.seg")
         write_ply(tmp / "parts.ply", dec.shape.points, dec.shape.faces, part_colors(dec.n_parts)[dec.labels])
         names.append("parts.ply")
+        save_state(tmp / "modes.npz", dec)
+        names.append("modes.npz")
         if preview:
             log.info("writing preview.png ...")
             render_preview(dec, tmp / "preview.png")
@@ -111,6 +119,54 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return [outdir / n for n in names]
+
+
+def _run_refine(args) -> int:
+    import json
+
+    import numpy as np
+
+    from .export import part_colors, write_labels, write_ply, write_seg
+    from .export.state import load_state
+    from .pipeline import face_labels_from_vertices, refine_saved_part
+    from .render import parts_preview
+
+    outdir = Path(args.outdir)
+    state_path, summary_path = outdir / "modes.npz", outdir / "summary.json"
+    if not state_path.exists() or not summary_path.exists():
+        raise InputError(f"{outdir} holds no modes.npz and summary.json from 'modalparts decompose'")
+    state = load_state(state_path)
+    point_labels, info = refine_saved_part(state, args.part, n_parts=args.parts)
+    labels = point_labels[state["vertex_map"]]
+    faces = state["input_faces"]
+    n_parts = int(point_labels.max()) + 1
+    summary = json.loads(summary_path.read_text())
+    summary["n_parts"] = n_parts
+    summary["part_sizes"] = np.bincount(labels, minlength=n_parts).tolist()
+    summary.setdefault("refinements", []).append(info)
+    tmp = Path(tempfile.mkdtemp(prefix=".modalparts-", dir=outdir))
+    try:
+        names = ["labels.txt", "parts.ply", "modes.npz", "summary.json"]
+        write_labels(tmp / "labels.txt", labels)
+        if faces is not None:
+            write_seg(tmp / "faces.seg", face_labels_from_vertices(faces, labels))
+            names.insert(1, "faces.seg")
+        write_ply(tmp / "parts.ply", state["input_points"], faces, part_colors(n_parts)[labels])
+        with np.load(state_path, allow_pickle=False) as z:
+            saved = {k: z[k] for k in z.files}
+        saved["point_labels"] = point_labels
+        np.savez(tmp / "modes.npz", **saved)
+        if not args.no_preview:
+            parts_preview(state["input_points"], faces, labels, tmp / "preview.png", title=summary.get("input", ""))
+            names.insert(-1, "preview.png")
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        summary_path.unlink()
+        for name in names:
+            os.replace(tmp / name, outdir / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    log.info("part %d split into parts %s; %d parts in all", info["part"], info["new_parts"], n_parts)
+    return 0
 
 
 def _read_stiffness(path):
@@ -173,6 +229,8 @@ def main(argv=None) -> int:
             with resources.as_file(src) as path:
                 outdir = Path(args.output or "modalparts-demo")
                 return _run_decompose(args, Path(path), outdir)
+        if args.command == "refine":
+            return _run_refine(args)
         input_path = Path(args.input)
         outdir = Path(args.output) if args.output else input_path.parent / f"{input_path.stem}_parts"
         if not input_path.exists():

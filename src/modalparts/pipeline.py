@@ -26,14 +26,14 @@ from .boundary import optimize_boundaries
 from .clustering import cluster
 from .energy import arap_hessian, arap_operators
 from .errors import InputError
-from .hierarchy import hierarchical_refinement
+from .hierarchy import hierarchical_refinement, refine_part
 from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
 from .rigid_fit import fit_data
 from .shape import as_shape, prepare
 
-__all__ = ["decompose", "face_labels_from_vertices"]
+__all__ = ["decompose", "refine_saved_part", "face_labels_from_vertices"]
 
 log = logging.getLogger(__name__)
 
@@ -207,6 +207,7 @@ def decompose(
         n_parts=int(point_labels.max()) + 1,
         prepared=prep,
         point_labels=point_labels,
+        weights=W,
         boundary=boundary,
         hierarchy=tree,
         modes=modes,
@@ -216,3 +217,29 @@ def decompose(
         parameters=params,
         timings=timings,
     )
+
+
+def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max_parts: int = 8):
+    """Split one part of a saved decomposition (``modes.npz``) with the fields
+    optimized for it (Sec. 6.1) and the clustering of Sec. 5.2 restricted to
+    it, without recomputing the global modes (the paper's interactive refinement).
+
+    Returns ``(point_labels, info)``: the analysis points' new labels (the
+    first sub-part keeps the id `part`, the others get new ids at the end)
+    and a dict with ``part``, ``new_parts`` and ``kappa1``.
+    """
+    labels = np.asarray(state["point_labels"]).copy()
+    n_old = int(labels.max()) + 1
+    if not isinstance(part, (int, np.integer)) or not 0 <= part < n_old:
+        raise InputError(f"`part` must be a part id in 0..{n_old - 1}, got {part!r}")
+    region = labels == part
+    if region.sum() < 12:
+        raise InputError(f"part {part} has only {int(region.sum())} points; too few to split")
+    points, W = state["points"], state["W"]
+    ops = arap_operators(points, W)
+    sub, kappa1 = refine_part(ops, points, state["vectors"], region, W, _lengths(points, W), n_parts=n_parts,
+                              max_parts=max_parts, cluster_modes=int(state["cluster_modes"]))
+    k = int(sub.max()) + 1
+    new_ids = [part] + list(range(n_old, n_old + k - 1))
+    labels[region] = np.asarray(new_ids)[sub[region]]
+    return labels, {"part": int(part), "new_parts": new_ids, "kappa1": kappa1}

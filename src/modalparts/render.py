@@ -17,7 +17,7 @@ from matplotlib.collections import PolyCollection  # noqa: E402
 
 from .export.ply import part_colors  # noqa: E402
 
-__all__ = ["view_frame", "draw_shape", "preview"]
+__all__ = ["view_frame", "draw_shape", "preview", "parts_preview"]
 
 MAX_DRAWN_FACES = 60000
 
@@ -116,6 +116,21 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
         disp = prep.points + v * (0.08 * diag / max(mag.max(), 1e-300))
         draw_shape(ax, disp, prep.faces, _scalar_colors(mag, "magma"), frame)
         ax.set_title(f"mode {k + 1} (Fig. 2): lambda={m.values[k]:.3g}, a={dec.articulation[k]:.2f}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def parts_preview(points, faces, labels, path, *, title="") -> None:
+    """A picture of a labelling alone, from both sides (used after `refine`)."""
+    n = int(labels.max()) + 1
+    colors = part_colors(n)[labels]
+    frame = view_frame(points)
+    back = frame * np.array([[-1.0], [1.0], [-1.0]])
+    fig, axes = plt.subplots(1, 2, figsize=(14, 6), dpi=100)
+    for ax, fr, side in zip(axes, (frame, back), ("front", "back"), strict=True):
+        draw_shape(ax, points, faces if faces is not None and len(faces) <= MAX_DRAWN_FACES else None, colors, fr)
+        ax.set_title(f"{title}: {n} parts ({side})", fontsize=11)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

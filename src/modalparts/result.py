@@ -38,6 +38,8 @@ class Decomposition:
     clustering : Clustering
         The initial decomposition (Sec. 5): its labels, seeds, the error
         curve and its curvature (Fig. 4).
+    weights : (n, n) scipy.sparse.csr_matrix
+        The neighbourhood weights ``w_ij`` of the analysis points (Eq. 1).
     boundary : dict or None
         ``{"supports": Supports, "groups": [...]}`` of the boundary
         optimization (Sec. 6.2), None when it did not run.
@@ -59,6 +61,7 @@ class Decomposition:
     articulation: np.ndarray
     rigidity: np.ndarray
     clustering: Clustering
+    weights: object = None
     boundary: dict | None = None
     hierarchy: list | None = None
     parameters: dict = field(default_factory=dict)

@@ -1,0 +1,46 @@
+"""modes.npz: what a later `modalparts refine` needs, so the global modes are
+never recomputed (the input geometry, the analysis points and their
+neighbourhood weights, the modes and the current labels)."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InputError
+
+__all__ = ["save_state", "load_state"]
+
+
+def save_state(path, dec) -> None:
+    W = sp.csr_matrix(dec.weights)
+    f = dec.shape.faces
+    np.savez(
+        path,
+        input_points=dec.shape.points,
+        input_faces=np.zeros((0, 3), np.int64) if f is None else f,
+        points=dec.prepared.points,
+        vertex_map=dec.prepared.vertex_map,
+        w_data=W.data,
+        w_indices=W.indices,
+        w_indptr=W.indptr,
+        values=dec.modes.values,
+        vectors=dec.modes.vectors.astype(np.float32),
+        articulation=dec.articulation,
+        point_labels=dec.point_labels,
+        cluster_modes=np.int64(dec.parameters.get("cluster_modes", 20)),
+    )
+
+
+def load_state(path) -> dict:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            s = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read {path}: {exc}") from None
+    n = len(s["points"])
+    s["W"] = sp.csr_matrix((s.pop("w_data"), s.pop("w_indices"), s.pop("w_indptr")), shape=(n, n))
+    s["vectors"] = s["vectors"].astype(np.float64)
+    if len(s["input_faces"]) == 0:
+        s["input_faces"] = None
+    return s
