@@ -87,6 +87,7 @@ def optimize_boundaries(
     graph: sp.csr_matrix,
     *,
     iterations: int = 8,
+    cluster_modes: int | None = None,
 ):
     """Re-cluster every patch group with its own fields (Sec. 6.2).
 
@@ -96,6 +97,8 @@ def optimize_boundaries(
     points : (N, 3) float64
     U : (3N, K) float64   global modes
     a : (K,) float64   their articulation weights
+    cluster_modes : int or None   the lowest modes whose errors define kernels
+        and supports (those of the initial clustering); all by default
     labels : (N,) int64   the initial decomposition (every point labelled)
     graph : (N, N) sparse   neighbourhood graph
 
@@ -107,7 +110,9 @@ def optimize_boundaries(
     """
     labels = np.asarray(labels).copy()
     J = int(labels.max()) + 1
-    data = fit_data(points, U, a)
+    nc = U.shape[1] if cluster_modes is None else min(cluster_modes, U.shape[1])
+    # kernels and supports from the errors that drove the clustering
+    data = fit_data(points, U[:, :nc], a[:nc])
     L = local_errors(data, fit_parts(data, labels, J))
     sup = kernels_and_supports(L, labels, graph)
     groups = patch_groups(sup.support)
@@ -117,7 +122,7 @@ def optimize_boundaries(
         region = np.isin(labels, group)
         if region.sum() < 12:
             continue
-        lf = local_fields(ops, U, region, A[list(group)].sum(0), S[list(group)].sum(0))
+        lf = local_fields(ops, U, region, A[list(group)].sum(0), S[list(group)].sum(0), n_fields=nc)
         if len(lf.kappa) < 2:
             continue
         gdata = fit_data(points, lf.fields, lf.articulation)

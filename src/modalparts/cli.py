@@ -63,6 +63,8 @@ def _add_decompose_options(p):
                    help="lowest modes that drive the initial clustering (default 20)")
     p.add_argument("--stiffness", metavar="FILE",
                    help="per-vertex stiffness (text or .npy, one positive value per input vertex)")
+    p.add_argument("--refine", action="store_true", help="boundary optimization, Sec. 6.2 (experimental)")
+    p.add_argument("--hierarchy", action="store_true", help="hierarchical refinement, Sec. 6.3 (experimental)")
     p.add_argument("--no-preview", action="store_true", help="skip preview.png")
 
 
@@ -202,6 +204,8 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
         max_points=args.max_points,
         backend=args.backend,
         cluster_modes=args.cluster_modes,
+        refine=args.refine,
+        hierarchy=args.hierarchy,
         rng=args.seed,
     )
     files = write_outputs(dec, outdir, preview=not args.no_preview)

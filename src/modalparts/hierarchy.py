@@ -66,13 +66,12 @@ def refine_part(
     non-zero eigenvalue of Eq. 13 on the region."""
     lab = region.astype(np.int64) - 1
     A, S = part_forms(ops, U, np.where(region, 0, -1), 1)
-    lf = local_fields(ops, U, region, A[0], S[0])
+    lf = local_fields(ops, U, region, A[0], S[0], n_fields=cluster_modes)
     if len(lf.kappa) < 2:
         return np.where(region, 0, -1), None
     kappa1 = float(lf.kappa[0])
-    nc = min(cluster_modes, len(lf.kappa))
-    data = fit_data(points, lf.fields[:, :nc], lf.articulation[:nc])
-    rig = lf.rigidity[:, :nc] @ lf.articulation[:nc]
+    data = fit_data(points, lf.fields, lf.articulation)
+    rig = lf.rigidity @ lf.articulation
     cl = cluster(data, rig, graph, lengths, n_parts=n_parts, max_parts=max_parts, allowed=region)
     lab = cl.labels
     return lab, kappa1

@@ -165,7 +165,8 @@ def decompose(
     boundary = None
     if refine and cl.n_parts > 1:
         t = time.perf_counter()
-        point_labels, sup, groups = optimize_boundaries(ops, prep.points, modes.vectors, a, cl.labels, W)
+        point_labels, sup, groups = optimize_boundaries(ops, prep.points, modes.vectors, a, cl.labels, W,
+                                                        cluster_modes=nc)
         boundary = {"supports": sup, "groups": groups}
         timings["boundary"] = time.perf_counter() - t
         changed = int(np.count_nonzero(point_labels != cl.labels))

@@ -47,6 +47,9 @@ def summary(dec) -> dict:
             "rigid_nullity": m.nullity,
             "articulation": dec.articulation,
             "error_curve": dec.error_curve,
+            "initial_n_parts": dec.clustering.n_parts,
+            "hierarchy": dec.hierarchy,
+            "patch_groups": None if dec.boundary is None else [list(g) for g in dec.boundary["groups"]],
             "parameters": dec.parameters,
             "timings": {k: round(v, 4) for k, v in dec.timings.items()},
         }
