@@ -28,7 +28,7 @@ CASE = r"""
 import json, resource, sys, time
 import numpy as np, trimesh
 import modalparts as mp
-kind, path = sys.argv[1], sys.argv[2]
+kind, path, backend = sys.argv[1], sys.argv[2], sys.argv[3]
 t0 = time.perf_counter()
 if kind == "mesh":
     shape = mp.load(path)
@@ -42,15 +42,15 @@ elif kind == "cloud":
     pts, _ = trimesh.sample.sample_surface(m, 1_000_000, seed=0)
     shape = mp.Shape(pts, None, name="cloud")
 t_load = time.perf_counter() - t0
-dec = mp.decompose(shape)
+dec = mp.decompose(shape, backend=backend)
 print(json.dumps({"n_input": len(shape.points), "n_analysis": len(dec.prepared.points), "n_parts": dec.n_parts,
                   "load_s": t_load, "backend": dec.modes.backend,
                   "timings": dec.timings, "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6}))
 """
 
 
-def run_case(kind, path):
-    r = subprocess.run([sys.executable, "-c", CASE, kind, str(path)], capture_output=True, text=True)
+def run_case(kind, path, backend="auto"):
+    r = subprocess.run([sys.executable, "-c", CASE, kind, str(path), backend], capture_output=True, text=True)
     if r.returncode:
         return {"error": r.stderr.strip().splitlines()[-1]}
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -62,12 +62,14 @@ def speed(data: Path):
     print("|---|---|---|---|---|---|---|---|")
     cases = [
         ("horse-48k mesh", "mesh", data / "meshes" / "horse-48k.ply"),
+        ("horse-48k mesh, SuperLU fallback", "mesh-splu", data / "meshes" / "horse-48k.ply"),
         ("PSB 281 armadillo", "mesh", data / "psb-dev" / "off" / "281.off"),
         ("horse subdivided (776k-vertex mesh)", "subdivided", data / "meshes" / "horse-48k.ply"),
         ("1M points sampled from the horse", "cloud", data / "meshes" / "horse-48k.ply"),
     ]
     for name, kind, path in cases:
-        r = run_case(kind, path)
+        backend = "splu" if kind.endswith("-splu") else "auto"
+        r = run_case(kind.removesuffix("-splu"), path, backend)
         if "error" in r:
             print(f"| {name} | failed: {r['error']} |")
             continue
@@ -89,7 +91,7 @@ def psb(data: Path):
     for off in sorted((root / "off").glob("*.off"), key=lambda p: int(p.stem)):
         shape = mp.load(off)
         t = time.perf_counter()
-        dec = mp.decompose(shape)
+        dec = mp.decompose(shape, backend=backend)
         dt = time.perf_counter() - t
         segs = [np.loadtxt(s, dtype=int) for s in sorted((root / "seg" / off.stem).glob("*.seg"))]
         score = float(np.mean([one_minus_rand(dec.face_labels, s) for s in segs]))

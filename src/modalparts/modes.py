@@ -151,7 +151,12 @@ def factorize(A: sp.spmatrix, backend: str = "auto"):
         return factor, backend
     if backend == "splu":
         try:
-            lu = spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A")
+            # A is symmetric positive definite: no pivoting, symmetric mode.
+            # (With SuperLU's default partial pivoting the same factorization
+            # takes 115 s instead of 2.8 s at 58k unknowns.)
+            lu = spla.splu(
+                sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+            )
         except RuntimeError as exc:
             raise SolverError(f"SuperLU factorization failed: {exc}") from None
         return lu.solve, backend
