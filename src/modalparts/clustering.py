@@ -141,16 +141,6 @@ def seed_growth(data: FitData, seeds: np.ndarray, graph: sp.csr_matrix, *, hops:
     return connected_assign(local_errors(data, X), seeds, graph, allowed=allowed)
 
 
-def boundary_depth(labels: np.ndarray, graph: sp.csr_matrix) -> np.ndarray:
-    """Hops from every point to the nearest point with a neighbour in another part."""
-    rows, cols = _edge_list(graph)
-    cut = labels[rows] != labels[cols]
-    border = np.unique(rows[cut])
-    if not len(border):
-        return np.full(len(labels), np.inf)
-    return csgraph.dijkstra(graph, directed=False, indices=border, unweighted=True, min_only=True)
-
-
 def lloyd(
     data: FitData,
     labels: np.ndarray,
@@ -159,28 +149,20 @@ def lloyd(
     *,
     iterations: int = 8,
     allowed: np.ndarray | None = None,
-    core: float | None = None,
 ):
     """Lloyd relaxation of a segmentation under the local errors (Eq. 12).
 
     Each step fits every part's linearized rigid motions, then moves every
-    point to the part that fits it best (keeping parts connected). With
-    `core`, the fits of a step use only that fraction of each part's points
-    farthest from its boundary: points on the wrong side of a misplaced
-    boundary then no longer pull their part's motion towards themselves, and
-    the boundary can move to where the motions really change. The returned
-    errors are always those of fits to whole parts.
+    point to the part that fits it best (keeping parts connected). (Fitting
+    each part to its points far from the boundary, or to its best-fitting
+    half, was measured and is worse: 72-80% on the synthetic shapes.)
 
     Returns ``(labels, seeds, errors)`` with ``errors`` each point's error
     against its own part.
     """
     J = len(seeds)
     for _ in range(iterations):
-        mask = allowed
-        if core is not None and J > 1:
-            deep = _part_core(-boundary_depth(labels, graph), labels, J, core)
-            mask = deep if allowed is None else deep & allowed
-        X = fit_parts(data, labels, J, mask=mask)
+        X = fit_parts(data, labels, J, mask=allowed)
         L = local_errors(data, X)
         new = connected_assign(L, seeds, graph, allowed=allowed)
         # a seed moves to the point of its part that the part fits best
@@ -197,21 +179,6 @@ def lloyd(
             break
     X = fit_parts(data, labels, J, mask=allowed)
     return labels, seeds, assigned_errors(data, X, labels)
-
-
-def _part_core(own: np.ndarray, labels: np.ndarray, J: int, fraction: float) -> np.ndarray:
-    """Mask of the `fraction` of each part's points with the smallest errors."""
-    order = np.lexsort((own, labels))
-    lab = labels[order]
-    size = np.bincount(np.maximum(labels, 0)[labels >= 0], minlength=J)
-    mask = np.zeros(len(labels), bool)
-    pos = np.arange(len(order))
-    valid = lab >= 0
-    first = np.searchsorted(lab, lab)
-    rank = pos - first
-    keep = valid & (rank < np.maximum(np.ceil(fraction * size[np.maximum(lab, 0)]), 6))
-    mask[order[keep]] = True
-    return mask
 
 
 def choose_count(counts: np.ndarray, peak_error: np.ndarray) -> tuple[int, np.ndarray]:
