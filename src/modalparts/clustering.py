@@ -25,7 +25,7 @@ from scipy.sparse import csgraph
 
 from .errors import InputError
 from .rigid_fit import FitData, assigned_errors, fit_parts, local_errors
-from .shape import _voxel_pick
+from .shape import spread_sample
 
 __all__ = ["Clustering", "cluster", "lloyd", "choose_count", "connected_assign"]
 
@@ -342,7 +342,7 @@ def cluster(
         # the sweep over part counts runs on a well-spread subsample (one
         # point per cell of a geodesic Voronoi partition, cells adjacent when
         # their points are); the chosen count is then relaxed at full resolution
-        sample = np.flatnonzero(allowed_mask)[_voxel_pick(data.P[allowed_mask], coarse)]
+        sample = np.flatnonzero(allowed_mask)[spread_sample(data.P[allowed_mask], coarse)]
         cell = _grow(sample, lsub, allowed_mask)
         rows, cols = _edge_list(sub)
         ok = (cell[rows] >= 0) & (cell[cols] >= 0) & (cell[rows] != cell[cols])

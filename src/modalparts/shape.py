@@ -352,7 +352,7 @@ def _components(n: int, edges: np.ndarray):
     return csgraph.connected_components(g, directed=False)
 
 
-def _voxel_pick(points: np.ndarray, target: int) -> np.ndarray:
+def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
     """Indices of about `target` well-spread points: one per cell of a voxel
     grid (the point nearest its cell's centre), the cell size found by bisection."""
     lo_pt = points.min(0)
@@ -386,7 +386,7 @@ def _voxel_pick(points: np.ndarray, target: int) -> np.ndarray:
 
 
 def _voxel_subsample(points: np.ndarray, target: int):
-    idx = _voxel_pick(points, target)
+    idx = spread_sample(points, target)
     _, cell = cKDTree(points[idx]).query(points)
     return points[idx], cell.astype(np.int64)
 
@@ -394,7 +394,7 @@ def _voxel_subsample(points: np.ndarray, target: int):
 def _voronoi_subsample(points: np.ndarray, faces: np.ndarray, target: int):
     """Subsample a mesh: voxel-grid seeds, geodesic Voronoi cells by
     multi-source Dijkstra along the edges, dual triangles where three cells meet."""
-    seeds = _voxel_pick(points, target)
+    seeds = spread_sample(points, target)
     edges = mesh_edges(faces)
     length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
     n = len(points)
