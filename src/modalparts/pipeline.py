@@ -7,7 +7,8 @@ dominated by the many higher modes, which no piecewise rigid motion fits:
 inside a part the smallest error is then 60% of the largest (capsule chain,
 3 parts), boundaries drift into the joints' necks and the error curve of
 Fig. 4 has no knee. With the 20 lowest modes: synthetic chains and stars
-within 95% of their true parts with the right count (82-95% with 100), PSB
+at 97-99% of their true parts and with the right automatic count (with all
+100: 93-98% at the given count, the automatic count wrong on all five), PSB
 dev 1 - Rand 0.153 against 0.230. All modes are still computed, and the
 span of all of them is what the locally optimized fields of Sec. 6 use.
 """
