@@ -1,0 +1,39 @@
+"""Pose independence: decompose the horse in its 10 poses (identical connectivity)
+and compare every pair's labels vertex by vertex (1 - Rand index).
+
+    python benchmarks/poses.py [--data ../shared/data] [--refine]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+import modalparts as mp
+from modalparts.metrics import rand_distance
+
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--refine", action="store_true")
+    args = ap.parse_args()
+    files = sorted((args.data / "poses" / "horse").glob("*.obj"), key=lambda p: int(p.stem))
+    runs = [mp.decompose(mp.load(f), refine=args.refine) for f in files]
+    n = len(runs)
+    D = np.array([[rand_distance(a.labels, b.labels) for b in runs] for a in runs])
+    print("| pose | parts | mean 1 - RI to the other poses | worst |")
+    print("|---|---|---|---|")
+    for i, (f, r) in enumerate(zip(files, runs, strict=True)):
+        others = np.delete(D[i], i)
+        print(f"| {f.stem} | {r.n_parts} | {others.mean():.3f} | {others.max():.3f} |")
+    iu = np.triu_indices(n, 1)
+    print(f"all pairs: mean {D[iu].mean():.3f}, worst {D[iu].max():.3f}")
+
+
+if __name__ == "__main__":
+    main()
