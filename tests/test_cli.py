@@ -132,3 +132,17 @@ def test_refine_bad_input(tube_file, tmp_path, args, message):
     r = subprocess.run([sys.executable, "-m", "modalparts", *argv], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and message in r.stderr.strip().splitlines()[-1], r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_same_seed_writes_identical_files(tube_file, tmp_path):
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        assert main(["-q", "decompose", str(tube_file), "-o", str(out), "--modes", "30", "--seed", "5",
+                     "--refine", "--no-preview"]) == 0
+        outs.append(out)
+    for name in ["labels.txt", "faces.seg", "parts.ply", "modes.npz"]:
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes(), name
+    a, b = (json.loads((o / "summary.json").read_text()) for o in outs)
+    for key in ["eigenvalues", "articulation", "error_curve", "part_sizes", "patch_groups"]:
+        assert a[key] == b[key], key

@@ -74,8 +74,9 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     """Write the preview PNG of a :class:`~modalparts.Decomposition`."""
     shape, prep = dec.shape, dec.prepared
     frame = view_frame(prep.points)
-    fig = plt.figure(figsize=(16, 9), dpi=100)
-    gs = fig.add_gridspec(2, 4, height_ratios=[1.25, 1])
+    rows = 3 if dec.boundary is not None else 2
+    fig = plt.figure(figsize=(16, 9 if rows == 2 else 13), dpi=100)
+    gs = fig.add_gridspec(rows, 4, height_ratios=[1.25, 1, 1][:rows])
     colors = part_colors(dec.n_parts)
     big = shape.faces is not None and len(shape.faces) > MAX_DRAWN_FACES
     back = frame * np.array([[-1.0], [1.0], [-1.0]])  # the other side: turned about screen-y
@@ -116,9 +117,29 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
         disp = prep.points + v * (0.08 * diag / max(mag.max(), 1e-300))
         draw_shape(ax, disp, prep.faces, _scalar_colors(mag, "magma"), frame)
         ax.set_title(f"mode {k + 1} (Fig. 2): lambda={m.values[k]:.3g}, a={dec.articulation[k]:.2f}", fontsize=9)
+    if dec.boundary is not None:
+        _boundary_row(fig, gs, dec, frame)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _boundary_row(fig, gs, dec, frame):
+    """Fig. 5: the initial parts, their kernels and supports, the optimized parts."""
+    prep, sup = dec.prepared, dec.boundary["supports"]
+    n0 = int(dec.clustering.labels.max()) + 1
+    c0 = part_colors(max(n0, dec.n_parts)) / 255.0
+    ax = fig.add_subplot(gs[2, 0])
+    draw_shape(ax, prep.points, prep.faces, c0[dec.clustering.labels], frame, title="initial parts (Sec. 5)")
+    ax = fig.add_subplot(gs[2, 1])
+    col = np.full((len(prep.points), 3), 0.93)
+    col[sup.support.sum(axis=1) >= 2] = 0.55  # where supports overlap: the patch groups' ground
+    k = sup.kernel >= 0
+    col[k] = c0[sup.kernel[k]]
+    draw_shape(ax, prep.points, prep.faces, col, frame, title="kernels (colour), support overlaps (grey), Fig. 5")
+    ax = fig.add_subplot(gs[2, 2])
+    draw_shape(ax, prep.points, prep.faces, c0[dec.point_labels], frame,
+               title=f"after boundary optimization: {len(dec.boundary['groups'])} groups")
 
 
 def parts_preview(points, faces, labels, path, *, title="") -> None:
