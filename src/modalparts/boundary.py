@@ -130,7 +130,8 @@ def optimize_boundaries(
         for k, j in enumerate(group):
             local[labels == j] = k
         # seeds: each part's best-fitting kernel point (any of its points if no kernel)
-        gL = local_errors(gdata, fit_parts(gdata, local, len(group)))
+        gX = fit_parts(gdata, local, len(group))
+        gL = local_errors(gdata, gX)
         seeds = []
         for k, j in enumerate(group):
             cand = np.flatnonzero((sup.kernel == j) & region)
@@ -138,7 +139,7 @@ def optimize_boundaries(
                 cand = np.flatnonzero(local == k)
             seeds.append(cand[np.argmin(gL[cand, k])])
         seeds = np.array(seeds)
-        before = assigned_errors(gdata, fit_parts(gdata, local, len(group)), local)[region].sum()
+        before = assigned_errors(gdata, gX, local)[region].sum()
         new, _, err = lloyd(gdata, local, seeds, g, iterations=iterations, allowed=region)
         if (new[region] < 0).any() or err[region].sum() > before:
             continue  # keep the old boundary if the local clustering is no better

@@ -129,7 +129,7 @@ def _run_refine(args) -> int:
     import numpy as np
 
     from .export import part_colors, write_labels, write_ply, write_seg
-    from .export.state import load_state
+    from .export.state import load_state, write_state
     from .pipeline import face_labels_from_vertices, refine_saved_part
     from .render import parts_preview
 
@@ -154,10 +154,7 @@ def _run_refine(args) -> int:
             write_seg(tmp / "faces.seg", face_labels_from_vertices(faces, labels))
             names.insert(1, "faces.seg")
         write_ply(tmp / "parts.ply", state["input_points"], faces, part_colors(n_parts)[labels])
-        with np.load(state_path, allow_pickle=False) as z:
-            saved = {k: z[k] for k in z.files}
-        saved["point_labels"] = point_labels
-        np.savez(tmp / "modes.npz", **saved)
+        write_state(tmp / "modes.npz", {**state, "point_labels": point_labels})
         if not args.no_preview:
             parts_preview(state["input_points"], faces, labels, tmp / "preview.png", title=summary.get("input", ""))
             names.insert(-1, "preview.png")

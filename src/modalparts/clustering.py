@@ -23,9 +23,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from .errors import InputError
+from .errors import InputError, check_int
 from .rigid_fit import FitData, assigned_errors, fit_parts, local_errors
-from .shape import spread_sample
+from .shape import nearest_seed, spread_sample
 
 __all__ = ["Clustering", "cluster", "lloyd", "choose_count", "connected_assign"]
 
@@ -114,10 +114,7 @@ def connected_assign(costs: np.ndarray, seeds: np.ndarray, graph: sp.csr_matrix,
 
 def _grow(seeds: np.ndarray, lengths: sp.csr_matrix, allowed=None) -> np.ndarray:
     """Multi-seed breadth-first growth: each point joins the nearest seed along the graph."""
-    _, _, src = csgraph.dijkstra(lengths, directed=False, indices=seeds, min_only=True, return_predecessors=True)
-    rank = np.full(lengths.shape[0], -1, np.int64)
-    rank[seeds] = np.arange(len(seeds))
-    lab = np.where(src >= 0, rank[np.maximum(src, 0)], -1)
+    lab = nearest_seed(lengths, seeds)
     if allowed is not None:
         lab[~allowed] = -1
     return lab
@@ -132,11 +129,7 @@ def seed_growth(data: FitData, seeds: np.ndarray, graph: sp.csr_matrix, *, hops:
     breadth-first search, the parts then meet where the fields stop moving
     rigidly with either seed, not half-way between the seeds.
     """
-    _, _, src = csgraph.dijkstra(graph, directed=False, indices=seeds, unweighted=True, limit=hops + 0.5,
-                                 min_only=True, return_predecessors=True)
-    rank = np.full(graph.shape[0], -1, np.int64)
-    rank[seeds] = np.arange(len(seeds))
-    ball = np.where(src >= 0, rank[np.maximum(src, 0)], -1)
+    ball = nearest_seed(graph, seeds, unweighted=True, limit=hops + 0.5)
     X = fit_parts(data, ball, len(seeds))
     return connected_assign(local_errors(data, X), seeds, graph, allowed=allowed)
 
@@ -325,8 +318,7 @@ def cluster(
     seeds = order[first]
     n_min = len(comps)
     if n_parts is not None:
-        if not isinstance(n_parts, (int, np.integer)) or n_parts < 1:
-            raise InputError(f"`n_parts` must be a positive integer, got {n_parts!r}")
+        n_parts = check_int(n_parts, "n_parts", 1)
         if n_parts > allowed_mask.sum():
             raise InputError(f"`n_parts`={n_parts} exceeds the {int(allowed_mask.sum())} points")
         if n_parts < n_min:
@@ -362,19 +354,16 @@ def cluster(
     counts = np.array([r[0] for r in results])
     peak = [r[3] if sample is not None else r[3][allowed_mask] for r in results]
     peak_error = np.array([np.quantile(e, error_quantile) for e in peak])
-    if n_parts is None:
-        chosen, curv = choose_count(counts, peak_error)
-    else:
-        chosen = counts[-1]
-        curv = choose_count(counts, peak_error)[1]
+    best, curv = choose_count(counts, peak_error)
+    chosen = best if n_parts is None else int(counts[-1])
     k = int(np.flatnonzero(counts == chosen)[0])
-    if sample is not None:
-        candidates = {r[0]: np.where(cell >= 0, r[1][np.maximum(cell, 0)], -1) for r in results}
-    else:
+    if sample is None:
         candidates = {r[0]: r[1] for r in results}
-    _, labels, seeds, err = results[k]
-    if sample is not None:
-        labels = np.where(cell >= 0, labels[np.maximum(cell, 0)], -1)
-        seeds = sample[seeds]
+        _, labels, seeds, err = results[k]
+    else:
+        # carry the subsample's labels to every point through its cell,
+        # then relax the chosen count at full resolution
+        candidates = {r[0]: np.where(cell >= 0, r[1][np.maximum(cell, 0)], -1) for r in results}
+        labels, seeds = candidates[chosen], sample[results[k][2]]
         labels, seeds, err = lloyd(data, labels, seeds, sub, iterations=iterations, allowed=allowed_mask)
     return Clustering(labels, seeds, int(chosen), counts, peak_error, curv, err, candidates)

@@ -64,7 +64,6 @@ def refine_part(
     """Split one region with its own fields. Returns ``(labels, kappa1)``:
     labels 0..k-1 on the region and -1 elsewhere; ``kappa1`` the smallest
     non-zero eigenvalue of Eq. 13 on the region."""
-    lab = region.astype(np.int64) - 1
     A, S = part_forms(ops, U, np.where(region, 0, -1), 1)
     lf = local_fields(ops, U, region, A[0], S[0], n_fields=cluster_modes)
     if len(lf.kappa) < 2:
@@ -73,8 +72,7 @@ def refine_part(
     data = fit_data(points, lf.fields, lf.articulation)
     rig = lf.rigidity @ lf.articulation
     cl = cluster(data, rig, graph, lengths, n_parts=n_parts, max_parts=max_parts, allowed=region)
-    lab = cl.labels
-    return lab, kappa1
+    return cl.labels, kappa1
 
 
 def hierarchical_refinement(

@@ -42,7 +42,7 @@ import scipy.sparse.linalg as spla
 from scipy.sparse import csgraph
 from threadpoolctl import ThreadpoolController, threadpool_limits
 
-from .errors import InputError, SolverError
+from .errors import InputError, SolverError, check_int
 
 __all__ = ["Modes", "compute_modes", "rigid_motions", "factorize", "available_backends"]
 
@@ -234,8 +234,7 @@ def compute_modes(
     Modes
     """
     t0 = time.perf_counter()
-    if not isinstance(n_modes, (int, np.integer)) or n_modes < 1:
-        raise InputError(f"`n_modes` must be a positive integer, got {n_modes!r}")
+    n_modes = check_int(n_modes, "n_modes", 1)
     rng = np.random.default_rng(rng)
     H = sp.csr_matrix(H)
     dim = H.shape[0]

@@ -11,7 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from .errors import InputError
+from .errors import InputError, check_int
 from .shape import mesh_edges
 
 __all__ = ["neighborhood", "graph_weights", "default_radius", "KINDS"]
@@ -79,8 +79,7 @@ def neighborhood(
             pairs = tree.query_pairs(r, output_type="ndarray")
             kk = 4
         else:
-            if not isinstance(k, (int, np.integer)) or k < 3:
-                raise InputError(f"`k` must be an integer >= 3, got {k!r}")
+            k = check_int(k, "k", 3)
             pairs = np.empty((0, 2), np.int64)
             kk = int(k)
         _, nn = tree.query(points, k=min(kk + 1, n))

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .errors import InputError
+from .errors import InputError, check_int
 
 __all__ = [
     "Shape",
@@ -25,6 +25,8 @@ __all__ = [
     "load",
     "as_shape",
     "mesh_edges",
+    "nearest_seed",
+    "spread_sample",
     "prepare",
     "MESH_FORMATS",
     "POINT_FORMATS",
@@ -260,8 +262,7 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
     -------
     Prepared
     """
-    if not isinstance(max_points, (int, np.integer)) or max_points < 100:
-        raise InputError(f"`max_points` must be an integer >= 100, got {max_points!r}")
+    max_points = check_int(max_points, "max_points", 100)
     points = shape.points
     n_in = len(points)
     notes = []
@@ -347,6 +348,17 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
     return Prepared(apoints, afaces, vertex_map, subsampled, notes)
 
 
+def nearest_seed(graph: sp.spmatrix, seeds: np.ndarray, *, unweighted: bool = False, limit: float = np.inf):
+    """For every node, the index (into `seeds`) of its nearest seed along
+    `graph` (multi-source Dijkstra; hop counts with `unweighted`), or -1 when
+    no seed is within `limit`: ``(n,) int64``."""
+    _, _, src = csgraph.dijkstra(graph, directed=False, indices=seeds, unweighted=unweighted, limit=limit,
+                                 min_only=True, return_predecessors=True)
+    rank = np.full(graph.shape[0], -1, np.int64)
+    rank[seeds] = np.arange(len(seeds))
+    return np.where(src >= 0, rank[np.maximum(src, 0)], -1)
+
+
 def _components(n: int, edges: np.ndarray):
     g = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
     return csgraph.connected_components(g, directed=False)
@@ -399,12 +411,7 @@ def _voronoi_subsample(points: np.ndarray, faces: np.ndarray, target: int):
     length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
     n = len(points)
     g = sp.coo_matrix((length, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
-    _, _, src = csgraph.dijkstra(
-        g, directed=False, indices=seeds, min_only=True, return_predecessors=True
-    )
-    seed_rank = np.full(n, -1, np.int64)
-    seed_rank[seeds] = np.arange(len(seeds))
-    cell = seed_rank[src]
+    cell = nearest_seed(g, seeds)
     if (cell < 0).any():  # unreachable vertices (cannot happen after cleanup)
         _, near = cKDTree(points[seeds]).query(points[cell < 0])
         cell[cell < 0] = near

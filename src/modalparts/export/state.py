@@ -9,26 +9,46 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 
-__all__ = ["save_state", "load_state"]
+__all__ = ["save_state", "write_state", "load_state"]
 
 
 def save_state(path, dec) -> None:
-    W = sp.csr_matrix(dec.weights)
-    f = dec.shape.faces
+    """Write the state of a fresh :class:`~modalparts.Decomposition`."""
+    write_state(
+        path,
+        {
+            "input_points": dec.shape.points,
+            "input_faces": dec.shape.faces,
+            "points": dec.prepared.points,
+            "vertex_map": dec.prepared.vertex_map,
+            "W": dec.weights,
+            "values": dec.modes.values,
+            "vectors": dec.modes.vectors,
+            "articulation": dec.articulation,
+            "point_labels": dec.point_labels,
+            "cluster_modes": dec.parameters.get("cluster_modes", 20),
+        },
+    )
+
+
+def write_state(path, state: dict) -> None:
+    """Write a state dict as :func:`load_state` returns it (modes stored as float32)."""
+    W = sp.csr_matrix(state["W"])
+    f = state["input_faces"]
     np.savez(
         path,
-        input_points=dec.shape.points,
+        input_points=state["input_points"],
         input_faces=np.zeros((0, 3), np.int64) if f is None else f,
-        points=dec.prepared.points,
-        vertex_map=dec.prepared.vertex_map,
+        points=state["points"],
+        vertex_map=state["vertex_map"],
         w_data=W.data,
         w_indices=W.indices,
         w_indptr=W.indptr,
-        values=dec.modes.values,
-        vectors=dec.modes.vectors.astype(np.float32),
-        articulation=dec.articulation,
-        point_labels=dec.point_labels,
-        cluster_modes=np.int64(dec.parameters.get("cluster_modes", 20)),
+        values=state["values"],
+        vectors=np.asarray(state["vectors"]).astype(np.float32),
+        articulation=state["articulation"],
+        point_labels=state["point_labels"],
+        cluster_modes=np.int64(state["cluster_modes"]),
     )
 
 
