@@ -8,9 +8,12 @@ by a multi-seed breadth-first search (geodesic Voronoi cells along the
 neighbourhood graph, by Dijkstra) and run Lloyd iterations: fit every
 part's linearized rigid motions (Eq. 12), move every point to the part that
 fits it best, and keep each part connected (a piece cut off from its seed
-joins the adjacent part that fits it best). The part count is chosen where
-the discrete curvature of ``log max_i l_i(U)`` as a function of the count
-peaks (Fig. 4); by default a robust maximum, the 99th percentile (see
+joins the adjacent part that fits it best). A backward pass then revisits
+every count from the next one by merging two adjacent parts, and keeps the
+better of the two results (:func:`_merge_sweep`). The part count is chosen at
+the sharpest knee of ``log max_i l_i(U)`` as a function of the count (Fig. 4;
+the paper's discrete curvature, extended to falls over two counts, see
+:func:`choose_count`); by default a robust maximum, the 99th percentile (see
 `error_quantile`).
 """
 
@@ -24,7 +27,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from .errors import InputError, check_int
-from .rigid_fit import FitData, assigned_errors, fit_parts, local_errors
+from .rigid_fit import FitData, _indicator, assigned_errors, fit_parts, fit_sets, local_errors
 from .shape import nearest_seed, spread_sample
 
 __all__ = ["Clustering", "cluster", "lloyd", "choose_count", "connected_assign"]
@@ -44,7 +47,7 @@ class Clustering:
     counts : (M,) int64   part counts tried
     peak_error : (M,) float64   the `error_quantile` quantile of ``l_i(U)`` for each
         count (Fig. 4, bottom; the paper's maximum at quantile 1)
-    curvature : (M,) float64   discrete curvature of ``log peak_error`` (NaN at the ends)
+    curvature : (M,) float64   knee score of ``log peak_error`` (:func:`choose_count`; NaN at the ends)
     errors : (N,) float64   each point's error against its part
     candidates : dict   part count -> (N,) labels of the sweep at that count
         (before the final full-resolution relaxation)
@@ -214,20 +217,42 @@ def lloyd(
     return labels, seeds, assigned_errors(data, X, labels)
 
 
-def choose_count(counts: np.ndarray, peak_error: np.ndarray) -> tuple[int, np.ndarray]:
-    """The count at the peak of the discrete curvature of ``log peak_error`` (Fig. 4).
+def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0.1) -> tuple[int, np.ndarray]:
+    """The count at the sharpest knee of ``log peak_error`` (Fig. 4).
 
-    ``curvature[n] = log e[n-1] - 2 log e[n] + log e[n+1]`` (the second
-    difference: the count after which the error stops falling steeply).
+    With ``y = log peak_error`` and the fall into count n ``d[n] = y[n-1] - y[n]``,
+    the knee score is
+
+        score[n] = max(d[n], 0.6 (d[n-1] + d[n])) - d[n+1] - occam * log(n)
+
+    The paper's curvature is ``d[n] - d[n+1]``, the second difference. Two
+    changes, each measured:
+
+    - When the fall is spread over two consecutive counts, the second
+      difference peaks at the larger step, which may be the first, and the
+      count is one short (the horse's pose 6 chose 6 parts, its other poses 7).
+      Scoring the fall of the last two counts too, at 1.2 times their mean,
+      moves the peak to the end of the fall; a single steep step scores as
+      before.
+    - A knee at a count n costs ``occam * log(n)``: halving every part of a
+      capsule chain gives a second knee about as sharp as the true one, and
+      the simpler decomposition should win a near tie. 0.07-0.1 choose the
+      true count on all 13 synthetic shapes of ``benchmarks/counts.py``; 0.05
+      doubles a bent chain, 0.15 halves a chain of 6.
+
     Ties go to the smaller count.
     """
     y = np.log(np.maximum(peak_error, 1e-300))
-    curv = np.full(len(y), np.nan)
+    score = np.full(len(y), np.nan)
     if len(y) >= 3:
-        curv[1:-1] = y[:-2] - 2 * y[1:-1] + y[2:]
-    if np.all(np.isnan(curv)):
-        return int(counts[-1] if len(counts) < 2 else counts[np.argmin(peak_error)]), curv
-    return int(counts[int(np.nanargmax(curv))]), curv
+        d = np.r_[np.nan, y[:-1] - y[1:]]
+        fall = d.copy()
+        fall[2:] = np.maximum(d[2:], 0.6 * (d[1:-1] + d[2:]))
+        n = np.maximum(np.asarray(counts, np.float64), 1.0)
+        score[1:-1] = fall[1:-1] - d[2:] - occam * np.log(n[1:-1])
+    if np.all(np.isnan(score)):
+        return int(counts[-1] if len(counts) < 2 else counts[np.argmin(peak_error)]), score
+    return int(counts[int(np.nanargmax(score))]), score
 
 
 def _new_seed(cand, rigidity, lengths, allowed, *, rule="deepest"):
@@ -244,9 +269,10 @@ def _new_seed(cand, rigidity, lengths, allowed, *, rule="deepest"):
     return idx[best][np.argmin(rigidity[idx[best]])]
 
 
-def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule):
+def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule, quantile, backward):
     """Greedy seeding over the part counts ``len(seeds) .. top``: a list of
-    ``(count, labels, seeds, errors)``."""
+    ``(count, labels, seeds, errors)``; with `backward`, improved by
+    :func:`_merge_sweep`."""
     results = []
     labels = _grow(seeds, lsub, allowed_mask)
     greedy = seeds.copy()  # the seeds as chosen (Lloyd moves its own copies)
@@ -279,7 +305,51 @@ def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iteration
         labels[pair == 1] = len(seeds)
         seeds = np.append(seeds, new)
         greedy = np.append(greedy, new)
-    return results
+    if not backward:
+        return results
+    return _merge_sweep(data, sub, allowed_mask, results, n_min, iterations, quantile)
+
+
+def _merge_sweep(data, graph, allowed_mask, results, n_min, iterations, quantile):
+    """The backward pass of the sweep: every count's segmentation is also
+    reached from the next count's by merging the two adjacent parts whose
+    union fits best (lowest `quantile` error after the merge), relaxed by
+    Lloyd; of the two, the one with the lower `quantile` error is kept.
+
+    The forward (splitting) pass alone leaves local minima at some counts,
+    bumps in the error curve that the curvature of Fig. 4 reads as knees;
+    measured on PSB 1: a bad 11-part result put the count at 12, and 5 under
+    any perturbation. With the backward pass the curve of every count is the
+    better of two paths.
+    """
+    by_count = {r[0]: r for r in results}
+    counts = sorted(by_count)
+    rows, cols = _edge_list(graph)
+    idx = np.flatnonzero(allowed_mask)
+
+    def peak(e):
+        return np.quantile(e[..., idx], quantile, axis=-1)
+
+    for n in counts[::-1][1:]:
+        if n + 1 not in by_count or n < n_min:
+            continue
+        _, labels, seeds, err = by_count[n + 1]
+        a, b = labels[rows], labels[cols]
+        ok = (a >= 0) & (b >= 0) & (a != b)
+        pairs = np.unique(np.sort(np.column_stack([a[ok], b[ok]]), axis=1), axis=0)
+        if not len(pairs):
+            continue
+        S = _indicator(labels, n + 1)
+        union = (S[pairs[:, 0]] + S[pairs[:, 1]]).tocsr()
+        L = local_errors(data, fit_sets(data, union))  # (N, pairs)
+        merged = np.where(union.toarray() > 0, L.T, err[None, :])
+        i, j = pairs[int(np.argmin(peak(merged)))]
+        lab = np.where(labels == j, i, labels)
+        lab[lab > j] -= 1
+        new = lloyd(data, lab, np.delete(seeds, j), graph, iterations=iterations, allowed=allowed_mask)
+        if peak(new[2]) < peak(by_count[n][3]):
+            by_count[n] = (n, *new)
+    return [by_count[c] for c in counts]
 
 
 def cluster(
@@ -404,9 +474,11 @@ def cluster(
         cl = (cl + cl.T).tocsr()
         cdata = FitData(data.Q[sample], data.Rk[sample], data.unorm[sample], data.a, data.P[sample], data.U[sample])
         cseeds = cell[seeds]
-        results = _sweep(cdata, rigidity[sample], cg, cl, np.ones(m, bool), cseeds, n_min, top, iterations, seed_rule)
+        results = _sweep(cdata, rigidity[sample], cg, cl, np.ones(m, bool), cseeds, n_min, top, iterations, seed_rule,
+                         error_quantile, n_parts is None)
     else:
-        results = _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule)
+        results = _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule,
+                         error_quantile, n_parts is None)
         sample = None
     counts = np.array([r[0] for r in results])
     peak = [r[3] if sample is not None else r[3][allowed_mask] for r in results]

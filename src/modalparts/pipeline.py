@@ -151,7 +151,7 @@ def decompose(
     n_modes : int, default=100
         Non-trivial modes used (``N_t``).
     n_parts : int or None, default=None
-        Part count; ``None`` picks it at the peak curvature of the error curve.
+        Part count; ``None`` picks it at the sharpest knee of the error curve.
     max_parts : int, default=20
         Largest count tried when ``n_parts`` is None.
     neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"

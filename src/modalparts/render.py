@@ -101,7 +101,7 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     ax.set_ylabel("local error (99th percentile)", color="C0")
     ax2 = ax.twinx()
     ax2.plot(c.counts, c.curvature, "s-", color="C1", ms=3)
-    ax2.set_ylabel("curvature of log error", color="C1")
+    ax2.set_ylabel("knee score of log error", color="C1")
     ax.set_title(f"error curve (Fig. 4): chosen {dec.clustering.n_parts}", fontsize=10)
 
     m = dec.modes

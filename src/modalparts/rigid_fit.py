@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["FitData", "fit_data", "fit_parts", "local_errors", "assigned_errors"]
+__all__ = ["FitData", "fit_data", "fit_parts", "fit_sets", "local_errors", "assigned_errors"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,10 +89,17 @@ def _indicator(labels: np.ndarray, n_parts: int, mask: np.ndarray | None = None)
 def fit_parts(data: FitData, labels: np.ndarray, n_parts: int, *, mask: np.ndarray | None = None) -> np.ndarray:
     """Least-squares linearized rigid motions ``x_jk = (cbar, c)`` of every part
     for every field: ``(J, 6, K)``. Points with label -1 (or outside `mask`) are ignored."""
-    S = _indicator(labels, n_parts, mask)
-    N = (S @ data.Q).reshape(n_parts, 6, 6)
+    return fit_sets(data, _indicator(labels, n_parts, mask))
+
+
+def fit_sets(data: FitData, members: sp.spmatrix) -> np.ndarray:
+    """Like :func:`fit_parts` for any sets of points, overlapping or not:
+    ``members`` is ``(J, N)``, nonzero where point i belongs to set j."""
+    S = sp.csr_matrix(members, dtype=np.float64)
+    J = S.shape[0]
+    N = (S @ data.Q).reshape(J, 6, 6)
     K = data.Rk.shape[2]
-    rhs = (S @ data.Rk.reshape(len(labels), 6 * K)).reshape(n_parts, 6, K)
+    rhs = (S @ data.Rk.reshape(S.shape[1], 6 * K)).reshape(J, 6, K)
     # a tiny ridge keeps parts of one or two points (or collinear ones) solvable
     tr = np.trace(N, axis1=1, axis2=2)
     N = N + (1e-9 * np.maximum(tr, 1e-12))[:, None, None] * np.eye(6)
