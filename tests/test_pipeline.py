@@ -148,7 +148,7 @@ def test_hierarchy_returns_a_consistent_tree():
     tree = dec.hierarchy
     assert tree and {n["depth"] for n in tree} >= {0}
     leaves = [n for n in tree if n["part"] >= 0]
-    assert sorted(n["part"] for n in leaves) == list(range(dec.n_parts))
+    assert {n["part"] for n in leaves} == set(range(dec.n_parts))  # merged leaves share a part
     assert sum(n["size"] for n in leaves) == len(dec.prepared.points)
     ids = {n["id"] for n in tree}
     assert all(n["parent"] is None or n["parent"] in ids for n in tree)

@@ -6,7 +6,8 @@ turn. A part is a leaf when the smallest non-zero ``kappa_1`` of its fields
 exceeds ``lambda_Nt``, the largest eigenvalue of the global modes ("we cannot
 find vector fields from U_Nt whose restriction to P is interesting"), when
 its clustering keeps it whole, when it is smaller than `min_points`, or at
-`max_depth`.
+`max_depth`. Then adjacent leaves whose union would be a leaf are merged
+(not in the paper; see :func:`hierarchical_refinement`).
 """
 
 from __future__ import annotations
@@ -19,10 +20,10 @@ import scipy.sparse as sp
 
 from .clustering import cluster
 from .energy import ArapOperators
-from .local_modes import local_fields, part_forms
+from .local_modes import local_fields, part_forms, reduced_eigenproblem
 from .rigid_fit import fit_data
 
-__all__ = ["Node", "refine_part", "hierarchical_refinement"]
+__all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "smallest_kappa"]
 
 log = logging.getLogger(__name__)
 
@@ -61,13 +62,17 @@ def refine_part(
     max_parts: int = 6,
     cluster_modes: int = 20,
     stop: float | None = None,
+    forms: tuple[np.ndarray, np.ndarray] | None = None,
 ):
     """Split one region with its own fields. Returns ``(labels, kappa1)``:
     labels 0..k-1 on the region and -1 elsewhere; ``kappa1`` the smallest
     non-zero eigenvalue of Eq. 13 on the region. With `stop`, a region whose
-    ``kappa1`` exceeds it is returned whole without clustering."""
-    A, S = part_forms(ops, U, np.where(region, 0, -1), 1)
-    lf = local_fields(ops, U, region, A[0], S[0], n_fields=cluster_modes)
+    ``kappa1`` exceeds it is returned whole without clustering. `forms`: the
+    region's ``(U^T H_I U, U^T S_I U)`` if known (:func:`part_forms`)."""
+    if forms is None:
+        A, S = part_forms(ops, U, np.where(region, 0, -1), 1)
+        forms = (A[0], S[0])
+    lf = local_fields(ops, U, region, *forms, n_fields=cluster_modes)
     if len(lf.kappa) < 2:
         return np.where(region, 0, -1), None
     kappa1 = float(lf.kappa[0])
@@ -92,26 +97,43 @@ def hierarchical_refinement(
     min_points: int = 60,
     max_parts: int = 6,
     cluster_modes: int = 20,
+    merge: bool = True,
+    forms: tuple[np.ndarray, np.ndarray] | None = None,
 ):
-    """Refine every part recursively (Sec. 6.3).
+    """Refine every part recursively (Sec. 6.3), then merge what should not have been split.
 
-    Returns ``(labels, nodes)``: the leaves' labels ``0..L-1`` and the tree
-    (roots are the input parts, depth 0).
+    With `merge`, adjacent leaves whose union would itself stop the
+    refinement (``kappa_1`` of the union above `lambda_max`) are merged
+    (:func:`merge_rigid_neighbours`). Refinement alone only splits, so a
+    start with too many parts stays too fine: the paper's claim that the
+    hierarchy converges to one result from 5 or from 12 initial parts
+    (Fig. 8b) needs both directions. Measured (``benchmarks/count_independence.py``,
+    with the boundaries optimized again after, as :func:`modalparts.decompose`
+    does): 1 - RI between the results from 5 and from 12 parts 0.064 -> 0.018
+    on the horse, 0.064 -> 0.020 on PSB 1.
+
+    `forms` are the input parts' reduced matrices (:func:`part_forms`), if
+    known; each split forms its children's in one pass over its points.
+
+    Returns ``(labels, nodes, forms)``: the final labels ``0..L-1``, the tree
+    (roots are the input parts, depth 0; a leaf's ``part`` is its final
+    label, shared by merged leaves; -1 for inner nodes) and the final parts'
+    reduced matrices, two (L, K, K) arrays.
     """
     nodes: list[Node] = []
     final = np.full(len(labels), -1, np.int64)
-    stack = []
-    for j in range(int(labels.max()) + 1):
-        stack.append((labels == j, None, 0))
-    stack.reverse()
+    J = int(labels.max()) + 1
+    A0, S0 = part_forms(ops, U, labels, J) if forms is None else forms
+    leaf_forms = []
+    stack = [(labels == j, None, 0, A0[j], S0[j]) for j in range(J)][::-1]
     while stack:
-        region, parent, depth = stack.pop()
+        region, parent, depth, Ar, Sr = stack.pop()
         node = Node(len(nodes), parent, depth, None, int(region.sum()))
         nodes.append(node)
         leaf = depth >= max_depth or node.size < 2 * min_points
         if not leaf:
             sub, kappa1 = refine_part(ops, points, U, region, graph, lengths, max_parts=max_parts,
-                                      cluster_modes=cluster_modes, stop=lambda_max)
+                                      cluster_modes=cluster_modes, stop=lambda_max, forms=(Ar, Sr))
             node.kappa1 = kappa1
             k = int(sub.max()) + 1 if (sub >= 0).any() else 0
             sizes = np.bincount(sub[sub >= 0], minlength=k)
@@ -119,9 +141,66 @@ def hierarchical_refinement(
             log.debug("hierarchy: node %d depth %d size %d kappa1 %s -> %s", node.id, depth, node.size,
                       kappa1, "leaf" if leaf else f"{k} parts")
             if not leaf:
-                children = [(sub == c, node.id, depth + 1) for c in range(k)]
+                Ac, Sc = part_forms(ops, U, sub, k)
+                children = [(sub == c, node.id, depth + 1, Ac[c], Sc[c]) for c in range(k)]
                 stack.extend(reversed(children))
                 continue
         node.part = int(final.max()) + 1
         final[region] = node.part
-    return final, nodes
+        leaf_forms.append((Ar, Sr))
+    A = np.array([f[0] for f in leaf_forms])
+    S = np.array([f[1] for f in leaf_forms])
+    if merge and final.max() > 0:
+        merged, A, S = merge_rigid_neighbours(ops, U, final, graph, lambda_max, forms=(A, S))
+        to = np.zeros(int(final.max()) + 1, np.int64)
+        to[final[final >= 0]] = merged[final >= 0]
+        for node in nodes:
+            if node.part >= 0:
+                node.part = int(to[node.part])
+        final = merged
+    return final, nodes, (A, S)
+
+
+def smallest_kappa(A: np.ndarray, S: np.ndarray) -> float | None:
+    """``kappa_1`` of Eq. 13 for a region's reduced matrices, as :func:`refine_part`
+    reads it (None with fewer than two non-rigid fields)."""
+    kappa, _ = reduced_eigenproblem(A, S)
+    return float(kappa[0]) if len(kappa) >= 2 else None
+
+
+def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, graph: sp.spmatrix,
+                           lambda_max: float, *, forms: tuple[np.ndarray, np.ndarray] | None = None):
+    """Merge adjacent parts whose union is a leaf of Sec. 6.3 (``kappa_1 > lambda_max``).
+
+    The pair with the largest ``kappa_1`` (the most rigid union) goes first,
+    then the unions are tested again, until none passes. The reduced matrices
+    of a union are the sums of its parts' (:func:`part_forms`), so each test
+    is one K x K eigenproblem. `forms`: the parts' reduced matrices, if known.
+    Returns ``(labels, A, S)``: labels ``0..L-1`` in the order of the input's
+    and the merged parts' reduced matrices.
+    """
+    labels = labels.copy()
+    J = int(labels.max()) + 1
+    A, S = part_forms(ops, U, labels, J) if forms is None else (forms[0].copy(), forms[1].copy())
+    g = sp.coo_matrix(graph)
+    known: dict = {}  # kappa_1 of the union of a pair, until one of them changes
+    while True:
+        a, b = labels[g.row], labels[g.col]
+        ok = (a >= 0) & (b >= 0) & (a < b)
+        pairs = [tuple(p) for p in np.unique(np.column_stack([a[ok], b[ok]]), axis=0).tolist()]
+        for i, j in pairs:
+            if (i, j) not in known:
+                known[i, j] = smallest_kappa(A[i] + A[j], S[i] + S[j])
+        passing = [(known[p], p) for p in pairs if known[p] is not None and known[p] > lambda_max]
+        if not passing:
+            break
+        k, (i, j) = max(passing)
+        log.debug("hierarchy: merge parts %d and %d (kappa1 %.3g > %.3g)", i, j, k, lambda_max)
+        labels[labels == j] = i
+        A[i] += A[j]
+        S[i] += S[j]
+        known = {p: v for p, v in known.items() if i not in p and j not in p}
+    out = np.full(len(labels), -1, np.int64)
+    ok = labels >= 0
+    kept, out[ok] = np.unique(labels[ok], return_inverse=True)
+    return out, A[kept], S[kept]

@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from .articulation import articulation
 from .energy import ArapOperators
 
-__all__ = ["LocalFields", "part_forms", "update_forms", "local_fields"]
+__all__ = ["LocalFields", "part_forms", "update_forms", "reduced_eigenproblem", "local_fields"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,19 +69,23 @@ def part_forms(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, n_parts: i
     K = U.shape[1]
     U3 = U.reshape(n, 3, K)
     Wm = sp.csr_matrix((ops.w, (ops.rows, ops.cols)), shape=(n, n))
-    deg = np.asarray(Wm.sum(axis=1)).ravel()
+    # every per-point array below covers the labelled points only, sorted by
+    # part, so the cost follows the parts' size and not the shape's
     pts = np.flatnonzero(labels >= 0)
+    pts = pts[np.argsort(labels[pts], kind="stable")]
+    start = np.searchsorted(labels[pts], np.arange(n_parts + 1))
     rows3 = (3 * pts[:, None] + np.arange(3)).ravel()
-    V = np.zeros((n, 3, K))
-    V[pts] = (Wm[pts] @ U3.reshape(n, 3 * K)).reshape(-1, 3, K)
-    B = np.zeros((n, 3, K))
-    B[pts] = (ops.G[rows3] @ U).reshape(-1, 3, K)
+    Wp = Wm[pts]
+    deg = np.maximum(np.asarray(Wp.sum(axis=1)).ravel(), 1e-300)
+    V = (Wp @ U3.reshape(n, 3 * K)).reshape(-1, 3, K)
+    B = (ops.G[rows3] @ U).reshape(-1, 3, K)
     # C^+ = L L^T per point, so the B term is a Gram matrix too
     cw, cv = np.linalg.eigh(ops.Cpinv[pts])
-    LB = np.zeros((n, 3, K))
-    LB[pts] = np.einsum("nba,nbk->nak", cv * np.sqrt(np.maximum(cw, 0.0))[:, None, :], B[pts])
+    LB = np.einsum("nba,nbk->nak", cv * np.sqrt(np.maximum(cw, 0.0))[:, None, :], B)
     # sum_{i in P} d_i U_i^T U_i - U_i^T V_i - V_i^T U_i = sum d_i Y_i^T Y_i - V_i^T V_i / d_i, Y_i = U_i - V_i / d_i
-    dsafe = np.maximum(deg, 1e-300)
+    sd = np.sqrt(deg)[:, None, None]
+    Y = sd * U3[pts] - V / sd
+    Vd = V / sd
     ind = sp.csr_matrix((np.ones(len(pts)), (labels[pts], pts)), shape=(n_parts, n))
     C = (ind @ Wm).tocsr()  # c_j of every part
     A = np.zeros((n_parts, K, K))
@@ -91,16 +95,14 @@ def part_forms(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, n_parts: i
         return X.T @ X
 
     for j in range(n_parts):
-        idx = np.flatnonzero(labels == j)
-        if not len(idx):
+        lo, hi = start[j], start[j + 1]
+        if lo == hi:
             continue
-        Uj, Vj = U3[idx], V[idx]
-        sd = np.sqrt(dsafe[idx])[:, None, None]
         ring = C.indices[C.indptr[j] : C.indptr[j + 1]]
         rc = np.sqrt(C.data[C.indptr[j] : C.indptr[j + 1]])[:, None, None]
-        A[j] = (gram((sd * Uj - Vj / sd).reshape(-1, K)) - gram((Vj / sd).reshape(-1, K))
-                + gram((rc * U3[ring]).reshape(-1, K)) - gram(LB[idx].reshape(-1, K)))
-        S[j] = gram(Uj.reshape(-1, K))
+        A[j] = (gram(Y[lo:hi].reshape(-1, K)) - gram(Vd[lo:hi].reshape(-1, K))
+                + gram((rc * U3[ring]).reshape(-1, K)) - gram(LB[lo:hi].reshape(-1, K)))
+        S[j] = gram(U3[pts[lo:hi]].reshape(-1, K))
     return 2.0 * A, S
 
 
@@ -133,6 +135,21 @@ def update_forms(ops: ArapOperators, U: np.ndarray, A: np.ndarray, S: np.ndarray
     return A2, S2
 
 
+def reduced_eigenproblem(A: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 13 in the span of the modes: ``(kappa, X)`` with ``A X = S X diag(kappa)``,
+    ascending, on the range of `S`, without the fields rigid on the region
+    (the choices of the module docstring)."""
+    A = 0.5 * (A + A.T)
+    S = 0.5 * (S + S.T)
+    b, V = np.linalg.eigh(S)
+    keep = b > 1e-10 * max(b[-1], 1e-300)
+    T = V[:, keep] / np.sqrt(b[keep])
+    kappa, Y = sla.eigh(T.T @ A @ T)
+    X = T @ Y
+    ok = kappa > 1e-6 * max(abs(kappa).max(), 1e-300)
+    return kappa[ok], X[:, ok]
+
+
 def local_fields(
     ops: ArapOperators,
     U: np.ndarray,
@@ -159,15 +176,7 @@ def local_fields(
     -------
     LocalFields
     """
-    A = 0.5 * (A + A.T)
-    S = 0.5 * (S + S.T)
-    b, V = np.linalg.eigh(S)
-    keep = b > 1e-10 * max(b[-1], 1e-300)
-    T = V[:, keep] / np.sqrt(b[keep])
-    kappa, Y = sla.eigh(T.T @ A @ T)
-    X = T @ Y
-    ok = kappa > 1e-6 * max(abs(kappa).max(), 1e-300)
-    kappa, X = kappa[ok], X[:, ok]
+    kappa, X = reduced_eigenproblem(A, S)
     if n_fields is not None:
         kappa, X = kappa[:n_fields], X[:, :n_fields]
     Z = U @ X

@@ -260,10 +260,20 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
     tree = None
     if hierarchy:
         t = time.perf_counter()
-        point_labels, nodes = hierarchical_refinement(
+        if forms is not None:
+            forms = update_forms(ops, modes.vectors, *forms, forms_labels, point_labels)
+        point_labels, nodes, forms = hierarchical_refinement(
             ops, prep.points, modes.vectors, float(modes.values[nc - 1]), point_labels, W, lengths, cluster_modes=nc,
+            forms=forms,
         )
+        forms_labels = point_labels
         tree = [n.as_dict() for n in nodes]
+        if refine and point_labels.max() > 0:
+            # the boundaries between leaves of different parents, or of merged
+            # leaves, were never optimized together: Sec. 6.2 once more
+            point_labels, _, _ = optimize_boundaries(ops, prep.points, modes.vectors, a, point_labels, W,
+                                                     cluster_modes=nc, forms=forms, data=data)
+            point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
         timings["hierarchy"] = time.perf_counter() - t
         log.info("hierarchy: %d parts, %d nodes, %.2f s", int(point_labels.max()) + 1, len(nodes),
                  timings["hierarchy"])

@@ -1,0 +1,47 @@
+"""Hierarchical refinement (Sec. 6.3) and the merge of needless splits."""
+
+import numpy as np
+
+from modalparts import Shape, decompose
+from modalparts.energy import arap_hessian, arap_operators
+from modalparts.hierarchy import merge_rigid_neighbours, smallest_kappa
+from modalparts.local_modes import part_forms
+from modalparts.metrics import rand_distance
+from modalparts.modes import compute_modes
+from modalparts.neighborhood import neighborhood
+
+from shapes import agreement, capsule_chain
+
+
+def test_merge_rejoins_a_split_segment_and_keeps_the_joints():
+    p, f, lab = capsule_chain(3, n_around=12, per_length=16)
+    W = neighborhood(p, f)
+    ops = arap_operators(p, W)
+    U = compute_modes(arap_hessian(p, W, ops=ops), 60, points=p).vectors
+    # the middle segment cut in two across its axis: 4 parts, one split needless
+    split = lab.copy()
+    mid = np.flatnonzero(lab == 1)
+    q = p[mid] - p[mid].mean(axis=0)
+    t = q @ np.linalg.svd(q, full_matrices=False)[2][0]
+    split[mid[t > np.median(t)]] = 3
+    A, S = part_forms(ops, U, split, 4)
+    whole = smallest_kappa(A[1] + A[3], S[1] + S[3])  # the segment
+    across = smallest_kappa(A[0] + A[1], S[0] + S[1])  # a segment and a half across a joint
+    assert whole > across
+    out, A2, S2 = merge_rigid_neighbours(ops, U, split, W, np.sqrt(whole * across))
+    assert out.max() == 2 and agreement(out, lab) == 1.0
+    # the merged part's forms are the sums of its parts'
+    j = out[mid[0]]
+    np.testing.assert_allclose(A2[j], A[1] + A[3])
+    np.testing.assert_allclose(S2[j], S[1] + S[3])
+    # a threshold above every union merges nothing
+    same, _, _ = merge_rigid_neighbours(ops, U, split, W, 10 * whole)
+    assert agreement(same, split) == 1.0 and same.max() == 3
+
+
+def test_hierarchy_result_does_not_depend_on_the_initial_count():
+    p, f, lab = capsule_chain(4)
+    few = decompose(Shape(p, f), n_parts=2, hierarchy=True, rigging=False)
+    many = decompose(Shape(p, f), n_parts=9, hierarchy=True, rigging=False)
+    assert few.n_parts == many.n_parts
+    assert rand_distance(few.labels, many.labels) <= 0.05
