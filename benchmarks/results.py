@@ -4,10 +4,11 @@
 
 Runs, each in its own process, and collects their Markdown (pictures go to docs/results/):
 - ``psb.py``: the Princeton benchmark's four measures on psb-dev, ours and the humans' (mesh input),
-  then the same with each model's vertices as a point cloud;
+  then the same with each model's vertices as a point cloud, then with the hierarchy (``--hierarchy``);
+- ``counts.py``: the automatic part count on synthetic shapes of known count;
 - ``robustness.py``: the perturbations of the paper's Fig. 7 and more, against the clean result;
 - ``count_independence.py``: final decompositions from 5 and 12 initial parts;
-- ``poses.py``: the horse's 10 poses against each other;
+- ``poses.py``: the horse's 10 poses against each other, without and with the hierarchy;
 - ``rigs.py``: our rig against the artist rigs (cow, cheburashka);
 - ``core.py speed``: time and memory at scan scale.
 The page starts with the command, the date and the machine.
@@ -66,15 +67,20 @@ def main(argv=None) -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     data = str(args.data)
     # section files beside RESULTS.md, so the pictures they link are relative to docs/
-    md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "robustness", "count", "rigs")}
+    md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_hierarchy", "robustness", "count", "rigs",
+                                                   "counts")}
     jobs = [
         ("psb", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb"), "--markdown", str(md["psb"])]),
         ("psb_cloud", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_cloud"), "--input", "cloud",
                        "--markdown", str(md["psb_cloud"])]),
+        ("psb_hierarchy", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_hierarchy"), "--hierarchy",
+                           "--markdown", str(md["psb_hierarchy"])]),
+        ("counts", ["benchmarks/counts.py", "--markdown", str(md["counts"])]),
         ("robustness", ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / "robustness"),
                         "--markdown", str(md["robustness"])]),
         ("count", ["benchmarks/count_independence.py", "--data", data, "--markdown", str(md["count"])]),
         ("poses", ["benchmarks/poses.py", "--data", data]),
+        ("poses_hierarchy", ["benchmarks/poses.py", "--data", data, "--hierarchy"]),
         ("rigs", ["benchmarks/rigs.py", "--data", data, "--markdown", str(md["rigs"])]),
         ("speed", ["benchmarks/core.py", "speed", "--data", data]),
     ]

@@ -2,8 +2,9 @@
 
     python benchmarks/rigs.py [--data ../shared/data] [--markdown PATH] [--models cow cheburashka]
 
-For the cow and the cheburashka, with the automatic part count and with the artist's bone count
-(``n_parts`` = number of artist bones that carry weight):
+For the cow and the cheburashka, with the automatic part count, with the artist's bone count
+(``n_parts`` = number of artist bones that carry weight), and with the automatic count plus the
+hierarchical refinement (``hierarchy=True``):
 
 - ``1-RI``: our parts (``dec.labels``) vs the argmax of the artist weights, 1 - Rand index over
   vertices (target <= 0.15);
@@ -160,18 +161,19 @@ def pose_errors(rest, posed, labels, weights, n, diag):
     return float(d.mean()), float(d.max())
 
 
-def evaluate(name, shape, W_art, J_art, bones, poses, n_parts, notes):
+def evaluate(name, shape, W_art, J_art, bones, poses, n_parts, notes, hierarchy=False):
     rest = shape.points
     diag = float(np.linalg.norm(np.ptp(rest, axis=0)))
     art_labels = np.argmax(W_art, axis=1)
     B = W_art.shape[1]
     t = time.perf_counter()
-    row = {"model": name, "requested": "auto" if n_parts is None else str(n_parts)}
+    row = {"model": name, "requested": ("auto" if n_parts is None else str(n_parts)) + (" + hierarchy" if hierarchy
+                                                                                          else "")}
     try:
-        dec = mp.decompose(shape, rng=0, n_parts=n_parts)
+        dec = mp.decompose(shape, rng=0, n_parts=n_parts, hierarchy=hierarchy)
     except Exception as exc:  # the rig stage failed: keep the parts-only measures
         msg = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
-        dec = mp.decompose(shape, rng=0, n_parts=n_parts, rigging=False)
+        dec = mp.decompose(shape, rng=0, n_parts=n_parts, hierarchy=hierarchy, rigging=False)
         wall = time.perf_counter() - t
         size = np.bincount(dec.labels, minlength=dec.n_parts)
         row.update(K=dec.n_parts, J=0, rig_s=float("nan"), total_s=wall, ri=rand_distance(dec.labels, art_labels),
@@ -355,9 +357,10 @@ def main():
                 err = np.linalg.norm(pose_vertices(shape.points, W, A) - P, axis=1).max() / diag
                 notes.append(f"{name}: {stem}.obj = LBS of the artist weights with {stem}.Tmat up to {pct(err)} "
                              f"of the diagonal (max vertex)")
-        for n_parts in (None, carry):
-            print(f"[{name}] decompose n_parts={n_parts or 'auto'} ...", flush=True)
-            rows.append(evaluate(name, shape, W, J, bones, poses if name == "cow" else [], n_parts, notes))
+        for n_parts, hierarchy in ((None, False), (carry, False), (None, True)):
+            print(f"[{name}] decompose n_parts={n_parts or 'auto'} hierarchy={hierarchy} ...", flush=True)
+            rows.append(evaluate(name, shape, W, J, bones, poses if name == "cow" else [], n_parts, notes,
+                                 hierarchy=hierarchy))
     buf = io.StringIO()
     with redirect_stdout(buf):
         report(rows, notes)
