@@ -103,3 +103,15 @@ def test_spread_sample_ignores_the_orientation():
     a = spread_sample(p, 500)
     assert 400 < len(a) <= 500
     assert np.array_equal(a, spread_sample(rigid_motion(p, scale=2.5), 500))
+
+
+def test_boundary_vertices_of_open_and_closed_meshes():
+    from modalparts.shape import boundary_vertices
+
+    quad = np.array([[0, 1, 2], [0, 2, 3]])  # a square: every vertex on its rim
+    np.testing.assert_array_equal(boundary_vertices(quad, 5), [True, True, True, True, False])
+    sphere = trimesh.creation.icosphere(2)
+    assert not boundary_vertices(sphere.faces, len(sphere.vertices)).any()
+    holed = sphere.faces[1:]  # one face removed: its three vertices are the hole's rim
+    np.testing.assert_array_equal(np.flatnonzero(boundary_vertices(holed, len(sphere.vertices))),
+                                  np.sort(sphere.faces[0]))

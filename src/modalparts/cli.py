@@ -241,12 +241,29 @@ def _run_pose(args) -> int:
     transforms = bone_transforms(skel, rotations)
     posed = pose_vertices(rest, weights, transforms)
     png = Path(args.output) if args.output else outdir / "posed.png"
-    render_pose(png, posed, faces, labels, rest, skeleton=skel, transforms=transforms,
-                title=" ".join(args.rotate) or "rest pose")
-    if args.mesh:
-        write_ply(args.mesh, posed, faces, part_colors(int(labels.max()) + 1)[labels], double=True)
+    for target in [png] + ([Path(args.mesh)] if args.mesh else []):
+        if not target.parent.is_dir():
+            raise InputError(f"cannot write {target}: no folder {target.parent}")
+    # both files are written beside their targets and renamed once both exist
+    tmp_png, tmp_ply = _temp_beside(png), _temp_beside(Path(args.mesh)) if args.mesh else None
+    try:
+        render_pose(tmp_png, posed, faces, labels, rest, skeleton=skel, transforms=transforms,
+                    title=" ".join(args.rotate) or "rest pose")
+        if tmp_ply is not None:
+            write_ply(tmp_ply, posed, faces, part_colors(int(labels.max()) + 1)[labels], double=True)
+            os.replace(tmp_ply, args.mesh)
+        os.replace(tmp_png, png)
+    finally:
+        for t in (tmp_png, tmp_ply):
+            if t is not None and t.exists():
+                t.unlink()
     log.info("posed %d vertices with %d rotation(s); wrote %s", len(rest), len(rotations), png)
     return 0
+
+
+def _temp_beside(path: Path) -> Path:
+    """A hidden name in `path`'s folder with its suffix (writers choose the format by it)."""
+    return path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
 
 
 def _read_stiffness(path):

@@ -269,7 +269,8 @@ def _new_seed(cand, rigidity, lengths, allowed, *, rule="deepest"):
     return idx[best][np.argmin(rigidity[idx[best]])]
 
 
-def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule, quantile, backward):
+def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule, quantile, backward,
+           counted):
     """Greedy seeding over the part counts ``len(seeds) .. top``: a list of
     ``(count, labels, seeds, errors)``; with `backward`, improved by
     :func:`_merge_sweep`."""
@@ -307,10 +308,10 @@ def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iteration
         greedy = np.append(greedy, new)
     if not backward:
         return results
-    return _merge_sweep(data, sub, allowed_mask, results, n_min, iterations, quantile)
+    return _merge_sweep(data, sub, allowed_mask, results, n_min, iterations, quantile, counted)
 
 
-def _merge_sweep(data, graph, allowed_mask, results, n_min, iterations, quantile):
+def _merge_sweep(data, graph, allowed_mask, results, n_min, iterations, quantile, counted):
     """The backward pass of the sweep: every count's segmentation is also
     reached from the next count's by merging the two adjacent parts whose
     union fits best (lowest `quantile` error after the merge), relaxed by
@@ -325,7 +326,7 @@ def _merge_sweep(data, graph, allowed_mask, results, n_min, iterations, quantile
     by_count = {r[0]: r for r in results}
     counts = sorted(by_count)
     rows, cols = _edge_list(graph)
-    idx = np.flatnonzero(allowed_mask)
+    idx = np.flatnonzero(allowed_mask & counted)
 
     def peak(e):
         return np.quantile(e[..., idx], quantile, axis=-1)
@@ -365,6 +366,7 @@ def cluster(
     seed_rule: str = "deepest",
     coarse: int | None = 4000,
     error_quantile: float = 0.99,
+    counted: np.ndarray | None = None,
 ) -> Clustering:
     """Greedy seeding, region growing and Lloyd iterations (Sec. 5.2).
 
@@ -401,6 +403,9 @@ def cluster(
         a well-spread subsample of this size and only the chosen count is
         relaxed on every point; ``None`` sweeps at full resolution. The error
         curve is then the subsample's.
+    counted : (N,) bool or None
+        The points whose errors make the curve of Fig. 4 (default: every
+        allowed point); the clustering itself still covers every point.
     error_quantile : float, default=0.99
         The curve of Fig. 4 plots this quantile of the points' errors
         ``l_i(U)``; 1.0 is the paper's maximum. The maximum is one point's
@@ -423,7 +428,7 @@ def cluster(
         graph, lengths = sp.csr_matrix(graph), sp.csr_matrix(lengths)
         c = cluster(data.take(idx), rigidity[idx], graph[idx][:, idx], lengths[idx][:, idx], n_parts=n_parts,
                     max_parts=max_parts, iterations=iterations, seed_rule=seed_rule, coarse=coarse,
-                    error_quantile=error_quantile)
+                    error_quantile=error_quantile, counted=None if counted is None else counted[idx])
 
         def lift(x, fill):
             out = np.full(n, fill, dtype=x.dtype)
@@ -434,6 +439,9 @@ def cluster(
         return Clustering(lift(c.labels, -1), idx[c.seeds], c.n_parts, c.counts, c.peak_error, c.curvature,
                           lift(c.errors, np.nan), cand)
     allowed_mask = np.ones(n, bool) if allowed is None else np.asarray(allowed, bool)
+    counted = allowed_mask.copy() if counted is None else allowed_mask & np.asarray(counted, bool)
+    if not counted.any():
+        counted = allowed_mask.copy()
     sub = graph.multiply(allowed_mask[:, None]).multiply(allowed_mask[None, :]).tocsr()
     n_comp, comp = csgraph.connected_components(sub, directed=False)
     comps = np.unique(comp[allowed_mask])
@@ -475,13 +483,13 @@ def cluster(
         cdata = FitData(data.Q[sample], data.Rk[sample], data.unorm[sample], data.a, data.P[sample], data.U[sample])
         cseeds = cell[seeds]
         results = _sweep(cdata, rigidity[sample], cg, cl, np.ones(m, bool), cseeds, n_min, top, iterations, seed_rule,
-                         error_quantile, n_parts is None)
+                         error_quantile, n_parts is None, counted[sample])
     else:
         results = _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule,
-                         error_quantile, n_parts is None)
+                         error_quantile, n_parts is None, counted)
         sample = None
     counts = np.array([r[0] for r in results])
-    peak = [r[3] if sample is not None else r[3][allowed_mask] for r in results]
+    peak = [r[3][counted[sample]] if sample is not None else r[3][counted] for r in results]
     peak_error = np.array([np.quantile(e, error_quantile) for e in peak])
     best, curv = choose_count(counts, peak_error)
     chosen = best if n_parts is None else int(counts[-1])

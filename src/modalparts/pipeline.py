@@ -34,7 +34,7 @@ from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
 from .rigid_fit import fit_data, fit_parts, local_errors
-from .shape import as_shape, prepare
+from .shape import boundary_vertices, as_shape, prepare
 from .skeleton import Skeleton, skeleton
 from .weights import association_weights
 
@@ -239,7 +239,16 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
     rigidity = weighted_rigidity(E[:, :nc], a[:nc])
     data = fit_data(prep.points, modes.vectors[:, :nc], a[:nc])
     lengths = _lengths(prep.points, W)
-    cl = cluster(data, rigidity, W, lengths, n_parts=n_parts, max_parts=max_parts)
+    counted = None
+    if prep.faces is not None:
+        # the error curve leaves out the points at an open boundary and their
+        # neighbours: their neighbourhoods are cut, their local errors are
+        # artefacts of the hole, not articulation (a holed PSB 81 chose 10
+        # parts instead of 11 without this)
+        near = boundary_vertices(prep.faces, len(prep.points))
+        near |= np.asarray(sp.csr_matrix(W) @ near.astype(np.float64)).ravel() > 0
+        counted = ~near
+    cl = cluster(data, rigidity, W, lengths, n_parts=n_parts, max_parts=max_parts, counted=counted)
     timings["clustering"] = time.perf_counter() - t
     log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
 

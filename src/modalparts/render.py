@@ -102,7 +102,8 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     ax2 = ax.twinx()
     ax2.plot(c.counts, c.curvature, "s-", color="C1", ms=3)
     ax2.set_ylabel("knee score of log error", color="C1")
-    ax.set_title(f"error curve (Fig. 4): chosen {dec.clustering.n_parts}", fontsize=10)
+    final = "" if dec.n_parts == dec.clustering.n_parts else f", final {dec.n_parts}"
+    ax.set_title(f"error curve (Fig. 4): chosen {dec.clustering.n_parts}{final}", fontsize=10)
 
     m = dec.modes
     diag = float(np.linalg.norm(np.ptp(prep.points, axis=0)))

@@ -211,16 +211,32 @@ def _load_trimesh(path: Path, suffix: str):
     return vertices, faces
 
 
-def mesh_edges(faces: np.ndarray) -> np.ndarray:
-    """Unique undirected edges ``(E, 2)`` (``i < j``) of a triangle list."""
+def _edge_keys(faces: np.ndarray) -> tuple[np.ndarray, int]:
+    """Every face's three edges as int64 keys ``i * n + j`` (``i < j``, degenerate edges
+    dropped; one int64 sort later instead of a row-wise unique) and that ``n``."""
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
     e = np.sort(e, axis=1)
     e = e[e[:, 0] != e[:, 1]]
-    if not len(e):
-        return e.reshape(0, 2)
-    n = int(e.max()) + 1
-    key = np.unique(e[:, 0] * n + e[:, 1])  # one int64 sort instead of a row-wise unique
+    n = int(e.max()) + 1 if len(e) else 1
+    return e[:, 0] * n + e[:, 1], n
+
+
+def mesh_edges(faces: np.ndarray) -> np.ndarray:
+    """Unique undirected edges ``(E, 2)`` (``i < j``) of a triangle list."""
+    key, n = _edge_keys(faces)
+    key = np.unique(key)
     return np.column_stack([key // n, key % n])
+
+
+def boundary_vertices(faces: np.ndarray, n_points: int) -> np.ndarray:
+    """``(n_points,)`` bool: the vertices on an open boundary (an edge of one face only)."""
+    key, n = _edge_keys(faces)
+    key, count = np.unique(key, return_counts=True)
+    once = key[count == 1]
+    out = np.zeros(n_points, bool)
+    out[once // n] = True
+    out[once % n] = True
+    return out
 
 
 @dataclass(frozen=True, eq=False)
