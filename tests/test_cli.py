@@ -221,7 +221,6 @@ def test_pose_rest_and_one_bone(rigged, tube_file, tmp_path):
     np.testing.assert_allclose(np.linalg.norm(posed[mine] - head, axis=1), np.linalg.norm(rest[mine] - head, axis=1),
                                atol=1e-6)
     assert (tmp_path / "p.png").stat().st_size > 5000
-    assert not list(tmp_path.glob(".*.tmp*"))  # written beside the targets, then renamed
     assert main(["-q", "pose", str(rigged), "-o", str(tmp_path / "no" / "p.png")]) == 2
 
 

@@ -33,3 +33,9 @@ def test_a_near_tie_goes_to_the_simpler_decomposition():
     counts, e = _curve([0.1, 1.0, 0.1, 0.1, 0.1, 0.1, 1.05, 0.1, 0.1])
     assert choose_count(counts, e)[0] == 3
     assert choose_count(counts, e, occam=0.0)[0] == 8
+
+
+def test_the_count_after_a_single_steep_step_gets_no_share_of_it():
+    # a steep fall into 4, nothing into 5, the error rising after: the knee is 4
+    counts, e = _curve([0.1, 0.1, 1.0, 0.0, -0.5, 0.1, 0.1])
+    assert choose_count(counts, e)[0] == 4

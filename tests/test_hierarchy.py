@@ -45,3 +45,8 @@ def test_hierarchy_result_does_not_depend_on_the_initial_count():
     many = decompose(Shape(p, f), n_parts=9, hierarchy=True, rigging=False)
     assert few.n_parts == many.n_parts
     assert rand_distance(few.labels, many.labels) <= 0.05
+    # and neither collapsed: every final part lies within one true segment
+    for dec in (few, many):
+        table = np.zeros((dec.n_parts, lab.max() + 1))
+        np.add.at(table, (dec.labels, lab), 1)
+        assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.9

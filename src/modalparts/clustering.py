@@ -225,6 +225,10 @@ def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0
 
         score[n] = max(d[n], 0.6 (d[n-1] + d[n])) - d[n+1] - occam * log(n)
 
+    where the two-count term applies only when ``d[n] >= 0.3 d[n-1]`` (the
+    fall goes on into n; otherwise the count after a single steep step would
+    share its credit).
+
     The paper's curvature is ``d[n] - d[n+1]``, the second difference. Two
     changes, each measured:
 
@@ -232,8 +236,7 @@ def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0
       difference peaks at the larger step, which may be the first, and the
       count is one short (the horse's pose 6 chose 6 parts, its other poses 7).
       Scoring the fall of the last two counts too, at 1.2 times their mean,
-      moves the peak to the end of the fall; a single steep step scores as
-      before.
+      moves the peak to the end of the fall.
     - A knee at a count n costs ``occam * log(n)``: halving every part of a
       capsule chain gives a second knee about as sharp as the true one, and
       the simpler decomposition should win a near tie. 0.07-0.1 choose the
@@ -247,7 +250,9 @@ def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0
     if len(y) >= 3:
         d = np.r_[np.nan, y[:-1] - y[1:]]
         fall = d.copy()
-        fall[2:] = np.maximum(d[2:], 0.6 * (d[1:-1] + d[2:]))
+        # a fall continued (the last step at least 0.3 of the one before) is scored whole
+        two = np.where(d[2:] >= 0.3 * d[1:-1], 0.6 * (d[1:-1] + d[2:]), -np.inf)
+        fall[2:] = np.maximum(d[2:], two)
         n = np.maximum(np.asarray(counts, np.float64), 1.0)
         score[1:-1] = fall[1:-1] - d[2:] - occam * np.log(n[1:-1])
     if np.all(np.isnan(score)):
@@ -403,16 +408,18 @@ def cluster(
         a well-spread subsample of this size and only the chosen count is
         relaxed on every point; ``None`` sweeps at full resolution. The error
         curve is then the subsample's.
-    counted : (N,) bool or None
-        The points whose errors make the curve of Fig. 4 (default: every
-        allowed point); the clustering itself still covers every point.
     error_quantile : float, default=0.99
         The curve of Fig. 4 plots this quantile of the points' errors
         ``l_i(U)``; 1.0 is the paper's maximum. The maximum is one point's
         value and jumps when a single thin feature (an ear, a finger tip) is
         cut off; the 99th percentile keeps the knee of the curve where the
         articulation is. Measured: correct counts on 11 of 12 synthetic
-        shapes (10 with the maximum), PSB dev 0.153 (0.160).
+        shapes (10 with the maximum), PSB dev 0.153 (0.160), with the
+        paper's count rule (see :func:`choose_count` for today's).
+    counted : (N,) bool or None
+        The points whose errors make the curve of Fig. 4 and decide, in the
+        backward pass, which merge is kept (default: every allowed point);
+        the clustering itself still covers every point.
 
     Returns
     -------
@@ -482,14 +489,16 @@ def cluster(
         cl = (cl + cl.T).tocsr()
         cdata = FitData(data.Q[sample], data.Rk[sample], data.unorm[sample], data.a, data.P[sample], data.U[sample])
         cseeds = cell[seeds]
+        csub = counted[sample] if counted[sample].any() else np.ones(m, bool)
         results = _sweep(cdata, rigidity[sample], cg, cl, np.ones(m, bool), cseeds, n_min, top, iterations, seed_rule,
-                         error_quantile, n_parts is None, counted[sample])
+                         error_quantile, n_parts is None, csub)
     else:
         results = _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule,
                          error_quantile, n_parts is None, counted)
         sample = None
     counts = np.array([r[0] for r in results])
-    peak = [r[3][counted[sample]] if sample is not None else r[3][counted] for r in results]
+    curve = csub if sample is not None else counted
+    peak = [r[3][curve & (r[1] >= 0)] if (curve & (r[1] >= 0)).any() else r[3][curve] for r in results]
     peak_error = np.array([np.quantile(e, error_quantile) for e in peak])
     best, curv = choose_count(counts, peak_error)
     chosen = best if n_parts is None else int(counts[-1])

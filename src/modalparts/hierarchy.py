@@ -145,7 +145,7 @@ def hierarchical_refinement(
                 children = [(sub == c, node.id, depth + 1, Ac[c], Sc[c]) for c in range(k)]
                 stack.extend(reversed(children))
                 continue
-        node.part = int(final.max()) + 1
+        node.part = len(leaf_forms)
         final[region] = node.part
         leaf_forms.append((Ar, Sr))
     A = np.array([f[0] for f in leaf_forms])
@@ -191,6 +191,7 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
         for i, j in pairs:
             if (i, j) not in known:
                 known[i, j] = smallest_kappa(A[i] + A[j], S[i] + S[j])
+        # a union with fewer than two non-rigid fields (kappa None) is left alone
         passing = [(known[p], p) for p in pairs if known[p] is not None and known[p] > lambda_max]
         if not passing:
             break

@@ -77,15 +77,14 @@ def part_forms(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, n_parts: i
     rows3 = (3 * pts[:, None] + np.arange(3)).ravel()
     Wp = Wm[pts]
     deg = np.maximum(np.asarray(Wp.sum(axis=1)).ravel(), 1e-300)
-    V = (Wp @ U3.reshape(n, 3 * K)).reshape(-1, 3, K)
-    B = (ops.G[rows3] @ U).reshape(-1, 3, K)
     # C^+ = L L^T per point, so the B term is a Gram matrix too
     cw, cv = np.linalg.eigh(ops.Cpinv[pts])
-    LB = np.einsum("nba,nbk->nak", cv * np.sqrt(np.maximum(cw, 0.0))[:, None, :], B)
+    LB = np.einsum("nba,nbk->nak", cv * np.sqrt(np.maximum(cw, 0.0))[:, None, :],
+                   (ops.G[rows3] @ U).reshape(-1, 3, K))
     # sum_{i in P} d_i U_i^T U_i - U_i^T V_i - V_i^T U_i = sum d_i Y_i^T Y_i - V_i^T V_i / d_i, Y_i = U_i - V_i / d_i
     sd = np.sqrt(deg)[:, None, None]
-    Y = sd * U3[pts] - V / sd
-    Vd = V / sd
+    Vd = (Wp @ U3.reshape(n, 3 * K)).reshape(-1, 3, K) / sd
+    Y = sd * U3[pts] - Vd
     ind = sp.csr_matrix((np.ones(len(pts)), (labels[pts], pts)), shape=(n_parts, n))
     C = (ind @ Wm).tocsr()  # c_j of every part
     A = np.zeros((n_parts, K, K))

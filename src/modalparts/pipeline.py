@@ -34,7 +34,7 @@ from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
 from .rigid_fit import fit_data, fit_parts, local_errors
-from .shape import boundary_vertices, as_shape, prepare
+from .shape import as_shape, prepare
 from .skeleton import Skeleton, skeleton
 from .weights import association_weights
 
@@ -240,13 +240,12 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
     data = fit_data(prep.points, modes.vectors[:, :nc], a[:nc])
     lengths = _lengths(prep.points, W)
     counted = None
-    if prep.faces is not None:
+    if prep.boundary is not None and prep.boundary.any():
         # the error curve leaves out the points at an open boundary and their
         # neighbours: their neighbourhoods are cut, their local errors are
         # artefacts of the hole, not articulation (a holed PSB 81 chose 10
         # parts instead of 11 without this)
-        near = boundary_vertices(prep.faces, len(prep.points))
-        near |= np.asarray(sp.csr_matrix(W) @ near.astype(np.float64)).ravel() > 0
+        near = prep.boundary | (np.asarray(sp.csr_matrix(W) @ prep.boundary.astype(np.float64)).ravel() > 0)
         counted = ~near
     cl = cluster(data, rigidity, W, lengths, n_parts=n_parts, max_parts=max_parts, counted=counted)
     timings["clustering"] = time.perf_counter() - t
@@ -276,13 +275,20 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
             forms=forms,
         )
         forms_labels = point_labels
-        tree = [n.as_dict() for n in nodes]
         if refine and point_labels.max() > 0:
             # the boundaries between leaves of different parents, or of merged
             # leaves, were never optimized together: Sec. 6.2 once more
             point_labels, _, _ = optimize_boundaries(ops, prep.points, modes.vectors, a, point_labels, W,
                                                      cluster_modes=nc, forms=forms, data=data)
             point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
+            # a leaf's part is now the final part holding most of its points
+            k0, k1 = int(forms_labels.max()) + 1, int(point_labels.max()) + 1
+            table = np.bincount(forms_labels * k1 + point_labels, minlength=k0 * k1).reshape(k0, k1)
+            to = table.argmax(axis=1)
+            for node in nodes:
+                if node.part >= 0:
+                    node.part = int(to[node.part])
+        tree = [n.as_dict() for n in nodes]
         timings["hierarchy"] = time.perf_counter() - t
         log.info("hierarchy: %d parts, %d nodes, %.2f s", int(point_labels.max()) + 1, len(nodes),
                  timings["hierarchy"])

@@ -1,7 +1,7 @@
 """Pictures of what was computed (PNG, matplotlib, no screen needed).
 
 ``preview.png``: the parts, the local rigidity of Fig. 3, the error curve
-and its curvature of Fig. 4, and a few modes of Fig. 2 (the shape displaced
+and its knee score of Fig. 4, and a few modes of Fig. 2 (the shape displaced
 along the mode, coloured by the displacement's magnitude). Views are
 orthographic along the shape's thinnest principal axis.
 """

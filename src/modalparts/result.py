@@ -37,7 +37,7 @@ class Decomposition:
         Weighted local rigidity error ``E_i(U)`` of every analysis point (Fig. 3).
     clustering : Clustering
         The initial decomposition (Sec. 5): its labels, seeds, the error
-        curve and its curvature (Fig. 4).
+        curve and its knee score (Fig. 4, `Clustering.curvature`).
     weights : (n, n) scipy.sparse.csr_matrix
         The neighbourhood weights ``w_ij`` of the analysis points (Eq. 1).
     boundary : dict or None
@@ -76,7 +76,8 @@ class Decomposition:
 
     @property
     def error_curve(self) -> dict:
-        """The Fig. 4 curve: part counts, ``max_i l_i(U)`` and its log-curvature."""
+        """The Fig. 4 curve: part counts, ``max_i l_i(U)`` and the knee score of its log
+        (key ``curvature``; :func:`modalparts.clustering.choose_count`)."""
         c = self.clustering
         return {
             "counts": c.counts.tolist(),

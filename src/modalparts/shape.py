@@ -256,6 +256,9 @@ class Prepared:
         Whether the analysis points are a subsample.
     notes : list of str
         What the cleanup did, for the summary.
+    boundary : (n,) bool or None
+        Analysis points on an open boundary of the cleaned mesh (for a
+        subsample: whose cell holds a boundary vertex); None for point clouds.
     """
 
     points: np.ndarray
@@ -263,6 +266,7 @@ class Prepared:
     vertex_map: np.ndarray
     subsampled: bool
     notes: list = field(default_factory=list)
+    boundary: np.ndarray | None = None
 
 
 def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.01) -> Prepared:
@@ -357,6 +361,8 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
         fk = new_of_merged[faces]
         afaces = fk[(fk >= 0).all(axis=1)]
 
+    # on the cleaned mesh: a subsample's dual triangles have a few spurious rim edges
+    boundary = boundary_vertices(afaces, len(apoints)) if afaces is not None else None
     subsampled = False
     if len(apoints) > max_points:
         subsampled = True
@@ -366,13 +372,17 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
             apoints, cell = _voxel_subsample(apoints, max_points)
         notes.append(f"analysed on a subsample of {len(apoints)} of {len(kept_idx)} points")
         new_of_merged[kept_idx] = cell
+        if boundary is not None:
+            on_rim = np.zeros(len(apoints), bool)
+            on_rim[cell[boundary]] = True
+            boundary = on_rim
     # vertices not analysed take their nearest analysed point
     missing = new_of_merged < 0
     if missing.any():
         _, nearest = cKDTree(apoints).query(upoints[missing])
         new_of_merged[missing] = nearest
     vertex_map = new_of_merged[merged_of_input]
-    return Prepared(apoints, afaces, vertex_map, subsampled, notes)
+    return Prepared(apoints, afaces, vertex_map, subsampled, notes, boundary)
 
 
 def nearest_seed(graph: sp.spmatrix, seeds: np.ndarray, *, unweighted: bool = False, limit: float = np.inf):
