@@ -232,3 +232,11 @@ def test_refine_rewrites_the_rig(tube_file, tmp_path):
     w = np.load(out / "weights.npy")
     sk = json.loads((out / "skeleton.json").read_text())
     assert w.shape[1] == 3 and len(sk["joints"]) == 3
+
+
+def test_demo_refines_the_cow(tmp_path):
+    assert main(["-q", "demo", "-o", str(tmp_path / "demo"), "--no-preview"]) == 0
+    summary = json.loads((tmp_path / "demo" / "summary.json").read_text())
+    assert summary["hierarchy"] and 8 <= summary["n_parts"] <= 16
+    assert main(["-q", "demo", "-o", str(tmp_path / "plain"), "--no-preview", "--no-hierarchy"]) == 0
+    assert json.loads((tmp_path / "plain" / "summary.json").read_text())["hierarchy"] is None

@@ -93,8 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "repeatable")
     q.add_argument("-o", "--output", metavar="PNG", help="picture to write (default OUTDIR/posed.png)")
     q.add_argument("--mesh", metavar="PLY", help="also write the posed shape as PLY (float64 coordinates)")
-    d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
+    d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/, with the "
+                                    "hierarchical refinement")
     _add_decompose_options(d)
+    # the whole of Sec. 6: without the hierarchy the automatic count stops at the cow's first knee,
+    # its tail (2 parts); refined, the cow gets its legs, head, ears and tail (12 parts)
+    d.add_argument("--no-hierarchy", dest="hierarchy", action="store_false", help="Sec. 5 and 6.2 only")
+    d.set_defaults(hierarchy=True)
     evaluate.add_parser(sub)
     return parser
 
