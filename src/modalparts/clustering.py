@@ -68,6 +68,23 @@ def _edge_list(graph: sp.spmatrix):
     return g.row.astype(np.int64), g.col.astype(np.int64)
 
 
+def label_pairs(labels: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The distinct pairs ``(i, j)``, ``i < j``, of labels that meet across the
+    edges ``rows -> cols`` (labels -1 ignored): ``(P, 2)`` int64, sorted."""
+    a, b = labels[rows], labels[cols]
+    ok = (a >= 0) & (b >= 0) & (a != b)
+    return np.unique(np.sort(np.column_stack([a[ok], b[ok]]), axis=1), axis=0).reshape(-1, 2)
+
+
+def _peak(errors: np.ndarray, labels: np.ndarray, counted: np.ndarray, quantile: float):
+    """The value the error curve plots (Fig. 4): the `quantile` of the errors of
+    the `counted` points with a part; `errors` may hold one row per candidate."""
+    use = counted & (labels >= 0)
+    if not use.any():
+        use = counted
+    return np.quantile(errors[..., use], quantile, axis=-1)
+
+
 def merge_small_parts(labels: np.ndarray, graph: sp.spmatrix, min_size: int) -> np.ndarray:
     """Give the points of every part smaller than `min_size` to the neighbouring
     part they share most graph edges with, then number the parts 0..J-1.
@@ -331,29 +348,23 @@ def _merge_sweep(data, graph, allowed_mask, results, n_min, iterations, quantile
     by_count = {r[0]: r for r in results}
     counts = sorted(by_count)
     rows, cols = _edge_list(graph)
-    idx = np.flatnonzero(allowed_mask & counted)
-
-    def peak(e):
-        return np.quantile(e[..., idx], quantile, axis=-1)
-
+    counted = allowed_mask & counted
     for n in counts[::-1][1:]:
         if n + 1 not in by_count or n < n_min:
             continue
         _, labels, seeds, err = by_count[n + 1]
-        a, b = labels[rows], labels[cols]
-        ok = (a >= 0) & (b >= 0) & (a != b)
-        pairs = np.unique(np.sort(np.column_stack([a[ok], b[ok]]), axis=1), axis=0)
+        pairs = label_pairs(labels, rows, cols)
         if not len(pairs):
             continue
         S = _indicator(labels, n + 1)
         union = (S[pairs[:, 0]] + S[pairs[:, 1]]).tocsr()
         L = local_errors(data, fit_sets(data, union))  # (N, pairs)
         merged = np.where(union.toarray() > 0, L.T, err[None, :])
-        i, j = pairs[int(np.argmin(peak(merged)))]
+        i, j = pairs[int(np.argmin(_peak(merged, labels, counted, quantile)))]
         lab = np.where(labels == j, i, labels)
         lab[lab > j] -= 1
         new = lloyd(data, lab, np.delete(seeds, j), graph, iterations=iterations, allowed=allowed_mask)
-        if peak(new[2]) < peak(by_count[n][3]):
+        if _peak(new[2], new[0], counted, quantile) < _peak(by_count[n][3], by_count[n][1], counted, quantile):
             by_count[n] = (n, *new)
     return [by_count[c] for c in counts]
 
@@ -478,9 +489,7 @@ def cluster(
         # their points are); the chosen count is then relaxed at full resolution
         sample = np.flatnonzero(allowed_mask)[spread_sample(data.P[allowed_mask], coarse)]
         cell = _grow(sample, lsub, allowed_mask)
-        rows, cols = _edge_list(sub)
-        ok = (cell[rows] >= 0) & (cell[cols] >= 0) & (cell[rows] != cell[cols])
-        ce = np.unique(np.sort(np.column_stack([cell[rows[ok]], cell[cols[ok]]]), axis=1), axis=0)
+        ce = label_pairs(cell, *_edge_list(sub))
         m = len(sample)
         cg = sp.coo_matrix((np.ones(len(ce)), (ce[:, 0], ce[:, 1])), shape=(m, m))
         cg = (cg + cg.T).tocsr()
@@ -498,8 +507,7 @@ def cluster(
         sample = None
     counts = np.array([r[0] for r in results])
     curve = csub if sample is not None else counted
-    peak = [r[3][curve & (r[1] >= 0)] if (curve & (r[1] >= 0)).any() else r[3][curve] for r in results]
-    peak_error = np.array([np.quantile(e, error_quantile) for e in peak])
+    peak_error = np.array([_peak(r[3], r[1], curve, error_quantile) for r in results])
     best, curv = choose_count(counts, peak_error)
     chosen = best if n_parts is None else int(counts[-1])
     k = int(np.flatnonzero(counts == chosen)[0])

@@ -18,12 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .clustering import cluster
+from .clustering import cluster, label_pairs
 from .energy import ArapOperators
 from .local_modes import local_fields, part_forms, reduced_eigenproblem
 from .rigid_fit import fit_data
 
-__all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "smallest_kappa"]
+__all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "relabel_leaves",
+           "smallest_kappa"]
 
 log = logging.getLogger(__name__)
 
@@ -152,13 +153,21 @@ def hierarchical_refinement(
     S = np.array([f[1] for f in leaf_forms])
     if merge and final.max() > 0:
         merged, A, S = merge_rigid_neighbours(ops, U, final, graph, lambda_max, forms=(A, S))
-        to = np.zeros(int(final.max()) + 1, np.int64)
-        to[final[final >= 0]] = merged[final >= 0]
-        for node in nodes:
-            if node.part >= 0:
-                node.part = int(to[node.part])
+        relabel_leaves(nodes, final, merged)
         final = merged
     return final, nodes, (A, S)
+
+
+def relabel_leaves(nodes: list[Node], old: np.ndarray, new: np.ndarray) -> None:
+    """Point the leaves' ``part`` from labels `old` to labels `new` (per point): each
+    old part goes to the new part holding most of its points."""
+    k0, k1 = int(old.max()) + 1, int(new.max()) + 1
+    ok = (old >= 0) & (new >= 0)
+    table = np.bincount(old[ok] * k1 + new[ok], minlength=k0 * k1).reshape(k0, k1)
+    to = table.argmax(axis=1)
+    for node in nodes:
+        if node.part >= 0:
+            node.part = int(to[node.part])
 
 
 def smallest_kappa(A: np.ndarray, S: np.ndarray) -> float | None:
@@ -185,9 +194,7 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     g = sp.coo_matrix(graph)
     known: dict = {}  # kappa_1 of the union of a pair, until one of them changes
     while True:
-        a, b = labels[g.row], labels[g.col]
-        ok = (a >= 0) & (b >= 0) & (a < b)
-        pairs = [tuple(p) for p in np.unique(np.column_stack([a[ok], b[ok]]), axis=0).tolist()]
+        pairs = [tuple(p) for p in label_pairs(labels, g.row, g.col).tolist()]
         for i, j in pairs:
             if (i, j) not in known:
                 known[i, j] = smallest_kappa(A[i] + A[j], S[i] + S[j])

@@ -28,7 +28,7 @@ from .boundary import kernels_and_supports, optimize_boundaries
 from .clustering import cluster, merge_small_parts
 from .energy import arap_hessian, arap_operators
 from .errors import InputError, check_int
-from .hierarchy import hierarchical_refinement, refine_part
+from .hierarchy import hierarchical_refinement, refine_part, relabel_leaves
 from .local_modes import part_forms, update_forms
 from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
@@ -281,13 +281,7 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
             point_labels, _, _ = optimize_boundaries(ops, prep.points, modes.vectors, a, point_labels, W,
                                                      cluster_modes=nc, forms=forms, data=data)
             point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
-            # a leaf's part is now the final part holding most of its points
-            k0, k1 = int(forms_labels.max()) + 1, int(point_labels.max()) + 1
-            table = np.bincount(forms_labels * k1 + point_labels, minlength=k0 * k1).reshape(k0, k1)
-            to = table.argmax(axis=1)
-            for node in nodes:
-                if node.part >= 0:
-                    node.part = int(to[node.part])
+            relabel_leaves(nodes, forms_labels, point_labels)
         tree = [n.as_dict() for n in nodes]
         timings["hierarchy"] = time.perf_counter() - t
         log.info("hierarchy: %d parts, %d nodes, %.2f s", int(point_labels.max()) + 1, len(nodes),

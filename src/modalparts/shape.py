@@ -211,31 +211,28 @@ def _load_trimesh(path: Path, suffix: str):
     return vertices, faces
 
 
-def _edge_keys(faces: np.ndarray) -> tuple[np.ndarray, int]:
-    """Every face's three edges as int64 keys ``i * n + j`` (``i < j``, degenerate edges
-    dropped; one int64 sort later instead of a row-wise unique) and that ``n``."""
+def mesh_edges(faces: np.ndarray, *, return_counts: bool = False):
+    """Unique undirected edges ``(E, 2)`` (``i < j``) of a triangle list; with
+    `return_counts` also how many faces hold each edge (1 on an open boundary)."""
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).astype(np.int64)
     e = np.sort(e, axis=1)
     e = e[e[:, 0] != e[:, 1]]
     n = int(e.max()) + 1 if len(e) else 1
-    return e[:, 0] * n + e[:, 1], n
-
-
-def mesh_edges(faces: np.ndarray) -> np.ndarray:
-    """Unique undirected edges ``(E, 2)`` (``i < j``) of a triangle list."""
-    key, n = _edge_keys(faces)
-    key = np.unique(key)
-    return np.column_stack([key // n, key % n])
+    # one int64 sort instead of a row-wise unique
+    key, count = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+    edges = np.column_stack([key // n, key % n])
+    return (edges, count) if return_counts else edges
 
 
 def boundary_vertices(faces: np.ndarray, n_points: int) -> np.ndarray:
     """``(n_points,)`` bool: the vertices on an open boundary (an edge of one face only)."""
-    key, n = _edge_keys(faces)
-    key, count = np.unique(key, return_counts=True)
-    once = key[count == 1]
+    edges, count = mesh_edges(faces, return_counts=True)
+    return _on_edges(edges[count == 1], n_points)
+
+
+def _on_edges(edges: np.ndarray, n_points: int) -> np.ndarray:
     out = np.zeros(n_points, bool)
-    out[once // n] = True
-    out[once % n] = True
+    out[edges.ravel()] = True
     return out
 
 
@@ -335,7 +332,8 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
         if (~used).sum():
             notes.append(f"{int((~used).sum())} vertices in no face: labelled by nearest point")
         keep &= used
-        edges = mesh_edges(faces)
+        edges, count = mesh_edges(faces, return_counts=True)
+        rim = _on_edges(edges[count == 1], len(upoints))
         n_comp, comp = _components(len(upoints), edges)
         if n_comp > 1:
             sizes = np.bincount(comp[keep], minlength=n_comp)
@@ -361,8 +359,9 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
         fk = new_of_merged[faces]
         afaces = fk[(fk >= 0).all(axis=1)]
 
-    # on the cleaned mesh: a subsample's dual triangles have a few spurious rim edges
-    boundary = boundary_vertices(afaces, len(apoints)) if afaces is not None else None
+    # on the cleaned mesh (whole pieces are kept or dropped, so their rims are the same);
+    # a subsample's dual triangles have a few spurious rim edges
+    boundary = rim[kept_idx] if faces is not None else None
     subsampled = False
     if len(apoints) > max_points:
         subsampled = True
