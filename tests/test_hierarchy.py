@@ -50,3 +50,32 @@ def test_hierarchy_result_does_not_depend_on_the_initial_count():
         table = np.zeros((dec.n_parts, lab.max() + 1))
         np.add.at(table, (dec.labels, lab), 1)
         assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.9
+
+
+def test_split_gain_is_scale_free_and_infinite_for_rigid_children():
+    from modalparts.hierarchy import split_gain
+
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(400, 3))
+    region = np.ones(400, bool)
+    sub = (pts[:, 0] > 0).astype(np.int64)
+    s_all = pts.var(axis=0).sum()
+    s_half = [pts[sub == c].var(axis=0).sum() for c in (0, 1)]
+    # children whose kappa_1 grows exactly as one over their spread: gain 1
+    kids = [s_all / s for s in s_half]
+    assert np.isclose(split_gain(pts, region, sub, 1.0, kids), 1.0)
+    # the same split of the shape scaled by 10, kappa scaled by 1/100: the same gain
+    assert np.isclose(split_gain(10 * pts, region, sub, 0.01, [0.01 * k for k in kids]), 1.0)
+    assert split_gain(pts, region, sub, 1.0, [None, kids[1]]) == np.inf
+
+
+def test_floor_drops_fields_nearly_rigid_on_the_region():
+    from modalparts.local_modes import reduced_eigenproblem
+
+    A = np.diag([1e-3, 0.5, 1.0, 2.0])
+    S = np.eye(4)
+    kappa, X = reduced_eigenproblem(A, S)
+    assert np.allclose(kappa, [1e-3, 0.5, 1.0, 2.0])
+    kappa, X = reduced_eigenproblem(A, S, floor=0.1)
+    assert np.allclose(kappa, [0.5, 1.0, 2.0]) and X.shape == (4, 3)
+

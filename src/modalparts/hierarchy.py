@@ -6,8 +6,9 @@ turn. A part is a leaf when the smallest non-zero ``kappa_1`` of its fields
 exceeds ``lambda_Nt``, the largest eigenvalue of the global modes ("we cannot
 find vector fields from U_Nt whose restriction to P is interesting"), when
 its clustering keeps it whole, when it is smaller than `min_points`, or at
-`max_depth`. Then adjacent leaves whose union would be a leaf are merged
-(not in the paper; see :func:`hierarchical_refinement`).
+`max_depth`, or when its split does not stiffen it (the *gain* test). Then
+adjacent leaves whose union would be a leaf are merged. The gain test and the
+merge are not in the paper; :func:`hierarchical_refinement` says why.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from .local_modes import local_fields, part_forms, reduced_eigenproblem
 from .rigid_fit import fit_data
 
 __all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "relabel_leaves",
-           "smallest_kappa"]
+           "smallest_kappa", "split_gain"]
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +40,7 @@ class Node:
     kappa1: float | None
     size: int
     part: int = -1
+    gain: float | None = None  # of the split tried here (:func:`split_gain`); None if none was
 
     def as_dict(self) -> dict:
         return {
@@ -48,6 +50,7 @@ class Node:
             "kappa1": self.kappa1,
             "size": self.size,
             "part": self.part,
+            "gain": None if self.gain is None or not np.isfinite(self.gain) else float(self.gain),
         }
 
 
@@ -64,16 +67,19 @@ def refine_part(
     cluster_modes: int = 20,
     stop: float | None = None,
     forms: tuple[np.ndarray, np.ndarray] | None = None,
+    floor: float = 0.0,
 ):
     """Split one region with its own fields. Returns ``(labels, kappa1)``:
     labels 0..k-1 on the region and -1 elsewhere; ``kappa1`` the smallest
     non-zero eigenvalue of Eq. 13 on the region. With `stop`, a region whose
     ``kappa1`` exceeds it is returned whole without clustering. `forms`: the
-    region's ``(U^T H_I U, U^T S_I U)`` if known (:func:`part_forms`)."""
+    region's ``(U^T H_I U, U^T S_I U)`` if known (:func:`part_forms`); `floor`:
+    fields with ``kappa <= floor`` are dropped as nearly rigid on the region
+    (:mod:`modalparts.local_modes`)."""
     if forms is None:
         A, S = part_forms(ops, U, np.where(region, 0, -1), 1)
         forms = (A[0], S[0])
-    lf = local_fields(ops, U, region, *forms, n_fields=cluster_modes)
+    lf = local_fields(ops, U, region, *forms, n_fields=cluster_modes, floor=floor)
     if len(lf.kappa) < 2:
         return np.where(region, 0, -1), None
     kappa1 = float(lf.kappa[0])
@@ -96,25 +102,45 @@ def hierarchical_refinement(
     *,
     max_depth: int = 3,
     min_points: int = 60,
-    max_parts: int = 6,
+    max_parts: int = 10,
     cluster_modes: int = 20,
     merge: bool = True,
     forms: tuple[np.ndarray, np.ndarray] | None = None,
+    floor: float = 0.0,
+    min_gain: float = 2.0,
 ):
     """Refine every part recursively (Sec. 6.3), then merge what should not have been split.
+
+    A split is kept only if it stiffens (not in the paper): its
+    :func:`split_gain`, the largest ratio of a child's scale-free stiffness
+    ``kappa_1 * s`` (``s`` the spread of the points, the trace of their
+    covariance) to the parent's, must reach `min_gain`. With the paper's stop
+    alone soft bodies were cut down to a fixed fraction of the shape's size
+    (PSB 161, the teddy, went from 7 parts to 41, 181 from 6 to 27, 381 from
+    6 to 30): ``kappa_1`` of a uniformly soft region grows as it shrinks,
+    until it passes ``lambda_Nt``, while ``kappa_1 * s`` stays near; a cut at
+    an articulation makes it jump (40-170 where the teddy's and the hand's
+    limbs come off, 0.2-1.9 where their bodies were sliced). The children's
+    ``kappa_1`` are read without the floor (a child is stiff only if none of
+    its fields is soft); `max_parts` is 10 so that a body with many limbs
+    can lose them all in one split (with 6 the cow's first split was front
+    against back, gain 0.25). Measured on the 9 PSB models
+    (``benchmarks/psb.py --hierarchy``, mean 1 - RI): the paper's stop
+    0.173, with the floor and the gain test 0.136; the rules tried on the
+    way are in docs/EXPERIMENTS.md. Uniform capsules of a chain are still
+    halved (a rod's bending gains about 4), as with the paper's stop.
 
     With `merge`, adjacent leaves whose union would itself stop the
     refinement (``kappa_1`` of the union above `lambda_max`) are merged
     (:func:`merge_rigid_neighbours`). Refinement alone only splits, so a
     start with too many parts stays too fine: the paper's claim that the
     hierarchy converges to one result from 5 or from 12 initial parts
-    (Fig. 8b) needs both directions. Measured (``benchmarks/count_independence.py``,
-    with the boundaries optimized again after, as :func:`modalparts.decompose`
-    does): 1 - RI between the results from 5 and from 12 parts 0.064 -> 0.018
-    on the horse, 0.064 -> 0.020 on PSB 1.
+    (Fig. 8b) needs both directions (``benchmarks/count_independence.py``).
 
     `forms` are the input parts' reduced matrices (:func:`part_forms`), if
     known; each split forms its children's in one pass over its points.
+    `floor` is passed to the fields of every split and to the merge
+    (:mod:`modalparts.local_modes`; the pipeline uses 0.3 ``lambda_1``).
 
     Returns ``(labels, nodes, forms)``: the final labels ``0..L-1``, the tree
     (roots are the input parts, depth 0; a leaf's ``part`` is its final
@@ -122,37 +148,44 @@ def hierarchical_refinement(
     reduced matrices, two (L, K, K) arrays.
     """
     nodes: list[Node] = []
-    final = np.full(len(labels), -1, np.int64)
     J = int(labels.max()) + 1
     A0, S0 = part_forms(ops, U, labels, J) if forms is None else forms
-    leaf_forms = []
-    stack = [(labels == j, None, 0, A0[j], S0[j]) for j in range(J)][::-1]
-    while stack:
-        region, parent, depth, Ar, Sr = stack.pop()
+
+    def visit(region, parent, depth, Ar, Sr):
+        """The leaves under a new node of the tree: ``[(mask, A, S)]``."""
         node = Node(len(nodes), parent, depth, None, int(region.sum()))
         nodes.append(node)
-        leaf = depth >= max_depth or node.size < 2 * min_points
-        if not leaf:
-            sub, kappa1 = refine_part(ops, points, U, region, graph, lengths, max_parts=max_parts,
-                                      cluster_modes=cluster_modes, stop=lambda_max, forms=(Ar, Sr))
-            node.kappa1 = kappa1
-            k = int(sub.max()) + 1 if (sub >= 0).any() else 0
-            sizes = np.bincount(sub[sub >= 0], minlength=k)
-            leaf = kappa1 is None or kappa1 > lambda_max or k < 2 or sizes.min() < min_points
-            log.debug("hierarchy: node %d depth %d size %d kappa1 %s -> %s", node.id, depth, node.size,
-                      kappa1, "leaf" if leaf else f"{k} parts")
-            if not leaf:
-                Ac, Sc = part_forms(ops, U, sub, k)
-                children = [(sub == c, node.id, depth + 1, Ac[c], Sc[c]) for c in range(k)]
-                stack.extend(reversed(children))
-                continue
-        node.part = len(leaf_forms)
-        final[region] = node.part
-        leaf_forms.append((Ar, Sr))
+        if depth >= max_depth or node.size < 2 * min_points:
+            return [(region, Ar, Sr)]
+        sub, kappa1 = refine_part(ops, points, U, region, graph, lengths, max_parts=max_parts,
+                                  cluster_modes=cluster_modes, stop=lambda_max, forms=(Ar, Sr), floor=floor)
+        node.kappa1 = kappa1
+        k = int(sub.max()) + 1 if (sub >= 0).any() else 0
+        sizes = np.bincount(sub[sub >= 0], minlength=k)
+        if kappa1 is None or kappa1 > lambda_max or k < 2 or sizes.min() < min_points:
+            log.debug("hierarchy: node %d depth %d size %d kappa1 %s -> leaf", node.id, depth, node.size, kappa1)
+            return [(region, Ar, Sr)]
+        Ac, Sc = part_forms(ops, U, sub, k)
+        # the children's kappa_1 without the floor: a child is stiff only if none of its fields is soft
+        node.gain = split_gain(points, region, sub, kappa1, [smallest_kappa(Ac[c], Sc[c]) for c in range(k)])
+        log.debug("hierarchy: node %d depth %d size %d kappa1 %s gain %.3g -> %s", node.id, depth, node.size,
+                  kappa1, node.gain, "leaf" if node.gain < min_gain else f"{k} parts")
+        if node.gain < min_gain:
+            return [(region, Ar, Sr)]
+        return [leaf for c in range(k) for leaf in visit(sub == c, node.id, depth + 1, Ac[c], Sc[c])]
+
+    leaves = [leaf for j in range(J) for leaf in visit(labels == j, None, 0, A0[j], S0[j])]
+    final = np.full(len(labels), -1, np.int64)
+    for part, (mask, _, _) in enumerate(leaves):
+        final[mask] = part
+    inner = {n.parent for n in nodes}
+    for part, node in enumerate([n for n in nodes if n.id not in inner]):  # the leaves, in the order of `leaves`
+        node.part = part
+    leaf_forms = [(Ar, Sr) for _, Ar, Sr in leaves]
     A = np.array([f[0] for f in leaf_forms])
     S = np.array([f[1] for f in leaf_forms])
     if merge and final.max() > 0:
-        merged, A, S = merge_rigid_neighbours(ops, U, final, graph, lambda_max, forms=(A, S))
+        merged, A, S = merge_rigid_neighbours(ops, U, final, graph, lambda_max, forms=(A, S), floor=floor)
         relabel_leaves(nodes, final, merged)
         final = merged
     return final, nodes, (A, S)
@@ -170,21 +203,38 @@ def relabel_leaves(nodes: list[Node], old: np.ndarray, new: np.ndarray) -> None:
             node.part = int(to[node.part])
 
 
-def smallest_kappa(A: np.ndarray, S: np.ndarray) -> float | None:
+def smallest_kappa(A: np.ndarray, S: np.ndarray, *, floor: float = 0.0) -> float | None:
     """``kappa_1`` of Eq. 13 for a region's reduced matrices, as :func:`refine_part`
     reads it (None with fewer than two non-rigid fields)."""
-    kappa, _ = reduced_eigenproblem(A, S)
+    kappa, _ = reduced_eigenproblem(A, S, floor=floor)
     return float(kappa[0]) if len(kappa) >= 2 else None
 
 
+def split_gain(points: np.ndarray, region: np.ndarray, sub: np.ndarray, kappa1: float,
+               child_kappa: list) -> float:
+    """How much the split of `region` into the parts `sub` (0..k-1, -1 outside) stiffens it:
+    ``max_c kappa_1(C) s(C) / (kappa_1(P) s(P))``, ``s`` the spread of a part's points
+    (the trace of their covariance), so that shrinking a uniformly soft region,
+    which raises ``kappa_1`` like ``1 / s``, gains about 1. A child with fewer
+    than two non-rigid fields (`child_kappa` None) is rigid: infinite gain."""
+    def spread(mask):
+        return float(points[mask].var(axis=0).sum())
+
+    base = kappa1 * spread(region)
+    return float(max(np.inf if kc is None else kc * spread(sub == c) / max(base, 1e-300)
+                     for c, kc in enumerate(child_kappa)))
+
+
 def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, graph: sp.spmatrix,
-                           lambda_max: float, *, forms: tuple[np.ndarray, np.ndarray] | None = None):
+                           lambda_max: float, *, forms: tuple[np.ndarray, np.ndarray] | None = None,
+                           floor: float = 0.0):
     """Merge adjacent parts whose union is a leaf of Sec. 6.3 (``kappa_1 > lambda_max``).
 
     The pair with the largest ``kappa_1`` (the most rigid union) goes first,
     then the unions are tested again, until none passes. The reduced matrices
     of a union are the sums of its parts' (:func:`part_forms`), so each test
-    is one K x K eigenproblem. `forms`: the parts' reduced matrices, if known.
+    is one K x K eigenproblem. `forms`: the parts' reduced matrices, if known;
+    `floor`: as in :func:`refine_part`.
     Returns ``(labels, A, S)``: labels ``0..L-1`` in the order of the input's
     and the merged parts' reduced matrices.
     """
@@ -197,7 +247,7 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
         pairs = [tuple(p) for p in label_pairs(labels, g.row, g.col).tolist()]
         for i, j in pairs:
             if (i, j) not in known:
-                known[i, j] = smallest_kappa(A[i] + A[j], S[i] + S[j])
+                known[i, j] = smallest_kappa(A[i] + A[j], S[i] + S[j], floor=floor)
         # a union with fewer than two non-rigid fields (kappa None) is left alone
         passing = [(known[p], p) for p in pairs if known[p] is not None and known[p] > lambda_max]
         if not passing:
