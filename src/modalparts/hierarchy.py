@@ -157,7 +157,9 @@ def hierarchical_refinement(
         nodes.append(node)
         if depth >= max_depth or node.size < 2 * min_points:
             return [(region, Ar, Sr)]
-        sub, kappa1 = refine_part(ops, points, U, region, graph, lengths, max_parts=max_parts,
+        # counts beyond what the part could hold at min_points each are not tried
+        top = int(np.clip(node.size // (2 * min_points), 2, max_parts))
+        sub, kappa1 = refine_part(ops, points, U, region, graph, lengths, max_parts=top,
                                   cluster_modes=cluster_modes, stop=lambda_max, forms=(Ar, Sr), floor=floor)
         node.kappa1 = kappa1
         k = int(sub.max()) + 1 if (sub >= 0).any() else 0
