@@ -103,7 +103,8 @@ def test_refine_splits_one_part_without_recomputing_modes(tmp_path):
     src = tmp_path / "chain.obj"
     trimesh.Trimesh(p, f, process=False).export(src)
     out = tmp_path / "out"
-    assert main(["-q", "decompose", str(src), "-o", str(out), "--parts", "2", "--no-preview"]) == 0
+    # without the hierarchy, which would split the two parts itself
+    assert main(["-q", "decompose", str(src), "-o", str(out), "--parts", "2", "--no-hierarchy", "--no-preview"]) == 0
     before = np.loadtxt(out / "labels.txt", dtype=int)
     for part in (0, 1):
         assert main(["-q", "refine", str(out), "--part", str(part), "--parts", "2"]) == 0
@@ -227,7 +228,7 @@ def test_pose_rest_and_one_bone(rigged, tube_file, tmp_path):
 def test_refine_rewrites_the_rig(tube_file, tmp_path):
     out = tmp_path / "out"
     assert main(["-q", "decompose", str(tube_file), "-o", str(out), "--modes", "30", "--parts", "2",
-                 "--no-preview"]) == 0
+                 "--no-hierarchy", "--no-preview"]) == 0
     assert main(["-q", "refine", str(out), "--part", "0", "--parts", "2", "--no-preview"]) == 0
     w = np.load(out / "weights.npy")
     sk = json.loads((out / "skeleton.json").read_text())

@@ -69,13 +69,29 @@ def test_split_gain_is_scale_free_and_infinite_for_rigid_children():
     assert split_gain(pts, region, sub, 1.0, [None, kids[1]]) == np.inf
 
 
-def test_floor_drops_fields_nearly_rigid_on_the_region():
-    from modalparts.local_modes import reduced_eigenproblem
+def test_rigid_fields_and_participation_are_measured_on_the_region():
+    from modalparts.articulation import participation
+    from modalparts.rigid_fit import nonrigid_fraction
 
-    A = np.diag([1e-3, 0.5, 1.0, 2.0])
-    S = np.eye(4)
-    kappa, X = reduced_eigenproblem(A, S)
-    assert np.allclose(kappa, [1e-3, 0.5, 1.0, 2.0])
-    kappa, X = reduced_eigenproblem(A, S, floor=0.1)
-    assert np.allclose(kappa, [0.5, 1.0, 2.0]) and X.shape == (4, 3)
+    rng = np.random.default_rng(1)
+    pts = rng.normal(size=(200, 3))
+    rigid = (np.array([0.3, -0.1, 0.2]) + np.cross(np.array([0.0, 0.5, 1.0]), pts)).ravel()
+    bend = np.zeros((200, 3))
+    bend[:, 2] = pts[:, 0] ** 2  # no rigid motion explains it
+    nr = nonrigid_fraction(pts, np.stack([rigid, bend.ravel()], axis=1))
+    assert nr[0] < 1e-10 and nr[1] > 0.3
+    # participation: deformation spread over every point vs carried by 10 of 200
+    E = np.zeros((200, 2))
+    E[:, 0] = 1.0
+    E[:10, 1] = 1.0
+    assert np.allclose(participation(E), [1.0, 0.05])
 
+
+def test_hierarchy_keeps_capsules_whole_and_cuts_the_joints():
+    # a capsule's softest field bends it all along: no joint, so it is not halved; the
+    # paper's stop alone (kappa_1 > lambda_Nt) halves every capsule of this chain
+    p, f, lab = capsule_chain(4)
+    dec = decompose(Shape(p, f), n_parts=4, rigging=False)
+    assert dec.n_parts == 4 and agreement(dec.labels, lab) >= 0.95
+    tree = dec.hierarchy
+    assert all(n["depth"] == 0 for n in tree)  # no part was split

@@ -12,7 +12,7 @@ import numpy as np
 
 from .energy import ArapOperators, local_rigidity
 
-__all__ = ["articulation", "weighted_rigidity"]
+__all__ = ["articulation", "participation", "weighted_rigidity"]
 
 
 def articulation(ops: ArapOperators, U: np.ndarray, *, mask: np.ndarray | None = None):
@@ -45,3 +45,16 @@ def articulation(ops: ArapOperators, U: np.ndarray, *, mask: np.ndarray | None =
 def weighted_rigidity(rigidity: np.ndarray, a: np.ndarray) -> np.ndarray:
     """``E_i(U) = sum_k a_k E_i(v_k)`` (Eq. 11), per point: low = locally rigid (Fig. 3)."""
     return rigidity @ a
+
+
+def participation(rigidity: np.ndarray) -> np.ndarray:
+    """The share of the points that carry each field's deformation, in (0, 1]:
+    ``(sum_i sqrt E_i)^2 / (n sum_i E_i)`` over the rows of `rigidity` (n, K),
+    the Eq. 8 errors of the points considered. 1 when every point deforms
+    alike, m / n when m points carry it all: Eq. 9's 1-norm of ``sqrt E``,
+    made free of the field's scale. A column without deformation gives 1."""
+    E = np.maximum(np.asarray(rigidity, np.float64), 0.0)
+    n = max(E.shape[0], 1)
+    total = E.sum(axis=0)
+    root = np.sqrt(E).sum(axis=0)
+    return np.where(total > 0, root**2 / (n * np.maximum(total, 1e-300)), 1.0)

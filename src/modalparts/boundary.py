@@ -90,7 +90,6 @@ def optimize_boundaries(
     cluster_modes: int | None = None,
     forms: tuple[np.ndarray, np.ndarray] | None = None,
     data: FitData | None = None,
-    floor: float = 0.0,
 ):
     """Re-cluster every patch group with its own fields (Sec. 6.2).
 
@@ -107,8 +106,6 @@ def optimize_boundaries(
     forms : (A, S) or None   :func:`modalparts.local_modes.part_forms` of `labels`, if known
     data : FitData or None   :func:`modalparts.rigid_fit.fit_data` of the `cluster_modes` lowest modes,
         if known
-    floor : float, default=0   the groups' fields with ``kappa <= floor`` are dropped as nearly
-        rigid on the group (:mod:`modalparts.local_modes`)
 
     Returns
     -------
@@ -130,7 +127,7 @@ def optimize_boundaries(
         region = np.isin(labels, group)
         if region.sum() < 12:
             continue
-        lf = local_fields(ops, U, region, A[list(group)].sum(0), S[list(group)].sum(0), n_fields=nc, floor=floor)
+        lf = local_fields(ops, U, region, A[list(group)].sum(0), S[list(group)].sum(0), n_fields=nc)
         if len(lf.kappa) < 2:
             continue
         # the group's own subproblem: its points, fields and graph only

@@ -6,9 +6,10 @@ turn. A part is a leaf when the smallest non-zero ``kappa_1`` of its fields
 exceeds ``lambda_Nt``, the largest eigenvalue of the global modes ("we cannot
 find vector fields from U_Nt whose restriction to P is interesting"), when
 its clustering keeps it whole, when it is smaller than `min_points`, or at
-`max_depth`, or when its split does not stiffen it (the *gain* test). Then
-adjacent leaves whose union would be a leaf are merged. The gain test and the
-merge are not in the paper; :func:`hierarchical_refinement` says why.
+`max_depth`; also (not in the paper) when its softest field bends it all
+along (no joint) or its split does not stiffen it (the *gain*). Then adjacent
+leaves whose union would be a leaf are merged (not in the paper either);
+:func:`hierarchical_refinement` says why.
 """
 
 from __future__ import annotations
@@ -19,13 +20,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .articulation import participation
 from .clustering import cluster, label_pairs
 from .energy import ArapOperators
 from .local_modes import local_fields, part_forms, reduced_eigenproblem
-from .rigid_fit import fit_data
+from .local_modes import LocalFields
+from .rigid_fit import fit_data, nonrigid_fraction
 
-__all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "relabel_leaves",
-           "smallest_kappa", "split_gain"]
+__all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "nonrigid_fields",
+           "relabel_leaves", "smallest_kappa", "split_gain"]
 
 log = logging.getLogger(__name__)
 
@@ -67,28 +70,60 @@ def refine_part(
     cluster_modes: int = 20,
     stop: float | None = None,
     forms: tuple[np.ndarray, np.ndarray] | None = None,
-    floor: float = 0.0,
+    rigid_share: float = 0.02,
+    max_participation: float | None = None,
 ):
     """Split one region with its own fields. Returns ``(labels, kappa1)``:
     labels 0..k-1 on the region and -1 elsewhere; ``kappa1`` the smallest
-    non-zero eigenvalue of Eq. 13 on the region. With `stop`, a region whose
-    ``kappa1`` exceeds it is returned whole without clustering. `forms`: the
-    region's ``(U^T H_I U, U^T S_I U)`` if known (:func:`part_forms`); `floor`:
-    fields with ``kappa <= floor`` are dropped as nearly rigid on the region
-    (:mod:`modalparts.local_modes`)."""
+    eigenvalue of Eq. 13 among the region's fields that are not rigid on it.
+
+    Fields rigid on the region up to `rigid_share` of their norm
+    (:func:`modalparts.rigid_fit.nonrigid_fraction`) are dropped: a
+    combination of global modes can move the region rigidly and put its
+    deformation just outside, so that its energy in ``H_I`` comes only from
+    the edges that leave the region; it says nothing about a partition of
+    the region (the relative cut of :mod:`modalparts.local_modes` misses
+    them: on PSB's teddy the body's softest fields, at 0.004-0.07
+    ``lambda_1``, were such, and so were the four at 0.3-1.2 ``lambda_1`` of
+    the horse's part holding its legs, and the limb star's body's). With
+    `stop`, a region whose ``kappa1`` exceeds it is returned whole; so is,
+    with `max_participation`, a region whose softest field deforms more than
+    that share of its points (:func:`modalparts.articulation.participation`:
+    it bends the region all along, there is no joint to cut). `forms`: the
+    region's ``(U^T H_I U, U^T S_I U)`` if known (:func:`part_forms`)."""
     if forms is None:
         A, S = part_forms(ops, U, np.where(region, 0, -1), 1)
         forms = (A[0], S[0])
-    lf = local_fields(ops, U, region, *forms, n_fields=cluster_modes, floor=floor)
+    lf = nonrigid_fields(ops, points, U, region, *forms, n_fields=cluster_modes, rigid_share=rigid_share)
     if len(lf.kappa) < 2:
         return np.where(region, 0, -1), None
     kappa1 = float(lf.kappa[0])
     if stop is not None and kappa1 > stop:
         return np.where(region, 0, -1), kappa1
+    if max_participation is not None and participation(lf.rigidity[region, :1])[0] > max_participation:
+        return np.where(region, 0, -1), kappa1
     data = fit_data(points, lf.fields, lf.articulation)
     rig = lf.rigidity @ lf.articulation
     cl = cluster(data, rig, graph, lengths, n_parts=n_parts, max_parts=max_parts, allowed=region)
     return cl.labels, kappa1
+
+
+def nonrigid_fields(ops: ArapOperators, points: np.ndarray, U: np.ndarray, region: np.ndarray, A: np.ndarray,
+                    S: np.ndarray, *, n_fields: int, rigid_share: float = 0.02) -> LocalFields:
+    """:func:`modalparts.local_modes.local_fields` of the region without the fields rigid on
+    it up to `rigid_share` of their norm (:func:`refine_part` says why); the
+    articulation weights renormalized over the fields kept."""
+    lf = local_fields(ops, U, region, A, S, n_fields=n_fields)
+    if rigid_share <= 0 or not len(lf.kappa):
+        return lf
+    idx = np.flatnonzero(region)
+    K = lf.fields.shape[1]
+    keep = nonrigid_fraction(points[idx], lf.fields.reshape(-1, 3, K)[idx].reshape(-1, K)) >= rigid_share
+    if keep.all():
+        return lf
+    a = lf.articulation[keep]
+    return LocalFields(lf.kappa[keep], lf.fields[:, keep], a / a.min() if len(a) else a, lf.rigidity[:, keep],
+                       lf.region)
 
 
 def hierarchical_refinement(
@@ -106,41 +141,46 @@ def hierarchical_refinement(
     cluster_modes: int = 20,
     merge: bool = True,
     forms: tuple[np.ndarray, np.ndarray] | None = None,
-    floor: float = 0.0,
-    min_gain: float = 2.0,
+    min_gain: float = 1.5,
+    max_participation: float | None = 0.65,
 ):
     """Refine every part recursively (Sec. 6.3), then merge what should not have been split.
 
-    A split is kept only if it stiffens (not in the paper): its
-    :func:`split_gain`, the largest ratio of a child's scale-free stiffness
-    ``kappa_1 * s`` (``s`` the spread of the points, the trace of their
-    covariance) to the parent's, must reach `min_gain`. With the paper's stop
-    alone soft bodies were cut down to a fixed fraction of the shape's size
-    (PSB 161, the teddy, went from 7 parts to 41, 181 from 6 to 27, 381 from
-    6 to 30): ``kappa_1`` of a uniformly soft region grows as it shrinks,
-    until it passes ``lambda_Nt``, while ``kappa_1 * s`` stays near; a cut at
-    an articulation makes it jump (40-170 where the teddy's and the hand's
-    limbs come off, 0.2-1.9 where their bodies were sliced). The children's
-    ``kappa_1`` are read without the floor (a child is stiff only if none of
-    its fields is soft); `max_parts` is 10 so that a body with many limbs
-    can lose them all in one split (with 6 the cow's first split was front
-    against back, gain 0.25). Measured on the 9 PSB models
-    (``benchmarks/psb.py --hierarchy``, mean 1 - RI): the paper's stop
-    0.173, with the floor and the gain test 0.136; the rules tried on the
-    way are in docs/EXPERIMENTS.md. Uniform capsules of a chain are still
-    halved (a rod's bending gains about 4), as with the paper's stop.
+    Besides the paper's stop (``kappa_1 > lambda_Nt``), two tests, not in the
+    paper, each measured:
 
-    With `merge`, adjacent leaves whose union would itself stop the
-    refinement (``kappa_1`` of the union above `lambda_max`) are merged
-    (:func:`merge_rigid_neighbours`). Refinement alone only splits, so a
-    start with too many parts stays too fine: the paper's claim that the
-    hierarchy converges to one result from 5 or from 12 initial parts
-    (Fig. 8b) needs both directions (``benchmarks/count_independence.py``).
+    - *Joint*: a part whose softest field deforms more than `max_participation`
+      of its points (:func:`modalparts.articulation.participation`) is a leaf:
+      that field bends the part all along. Fields rigid on the part are
+      dropped first (:func:`refine_part`). The halves of a test capsule read
+      0.74-0.75; parts cut at joints 0.20-0.59 (the cow's body 0.20, PSB 1's
+      torso 0.43, its legs at the knees 0.58).
+    - *Gain*: a split is kept only if it stiffens: its :func:`split_gain`,
+      the largest ratio of a child's scale-free stiffness ``kappa_1 * s``
+      (``s`` the spread of the points, the trace of their covariance) to the
+      parent's, reaches `min_gain`. ``kappa_1`` of a uniformly soft region
+      grows as the region shrinks, until it passes ``lambda_Nt``, while
+      ``kappa_1 * s`` stays near; a cut at an articulation makes it jump
+      (40-170 where the teddy's and the hand's limbs come off, 0.2-1.9 where
+      their bodies were sliced).
+
+    With the paper's stop alone, soft bodies were cut down to a fixed
+    fraction of the shape's size (PSB 161, the teddy, went from 7 parts to
+    41, 181 from 6 to 27, 381 from 6 to 30) and capsules were halved.
+    `max_parts` is 10 so that a body with many limbs can lose them all in one
+    split (with 6 the cow's first split was front against back). Measured on
+    the 9 PSB models (``benchmarks/psb.py``, mean 1 - RI; docs/EXPERIMENTS.md
+    has the rules tried on the way): the paper's stop 0.173, these tests
+    0.14, the automatic count without the hierarchy 0.160.
+
+    With `merge`, adjacent leaves whose union would itself be a leaf
+    (:func:`merge_rigid_neighbours`) are merged. Refinement alone only
+    splits, so a start with too many parts stays too fine: the paper's claim
+    that the hierarchy converges to one result from 5 or from 12 initial
+    parts (Fig. 8b) needs both directions (``benchmarks/count_independence.py``).
 
     `forms` are the input parts' reduced matrices (:func:`part_forms`), if
     known; each split forms its children's in one pass over its points.
-    `floor` is passed to the fields of every split and to the merge
-    (:mod:`modalparts.local_modes`; the pipeline uses 0.3 ``lambda_1``).
 
     Returns ``(labels, nodes, forms)``: the final labels ``0..L-1``, the tree
     (roots are the input parts, depth 0; a leaf's ``part`` is its final
@@ -160,7 +200,8 @@ def hierarchical_refinement(
         # counts beyond what the part could hold at min_points each are not tried
         top = int(np.clip(node.size // (2 * min_points), 2, max_parts))
         sub, kappa1 = refine_part(ops, points, U, region, graph, lengths, max_parts=top,
-                                  cluster_modes=cluster_modes, stop=lambda_max, forms=(Ar, Sr), floor=floor)
+                                  cluster_modes=cluster_modes, stop=lambda_max, forms=(Ar, Sr),
+                                  max_participation=max_participation)
         node.kappa1 = kappa1
         k = int(sub.max()) + 1 if (sub >= 0).any() else 0
         sizes = np.bincount(sub[sub >= 0], minlength=k)
@@ -168,7 +209,7 @@ def hierarchical_refinement(
             log.debug("hierarchy: node %d depth %d size %d kappa1 %s -> leaf", node.id, depth, node.size, kappa1)
             return [(region, Ar, Sr)]
         Ac, Sc = part_forms(ops, U, sub, k)
-        # the children's kappa_1 without the floor: a child is stiff only if none of its fields is soft
+        # the children's kappa_1 with every field: a child is stiff only if none of its fields is soft
         node.gain = split_gain(points, region, sub, kappa1, [smallest_kappa(Ac[c], Sc[c]) for c in range(k)])
         log.debug("hierarchy: node %d depth %d size %d kappa1 %s gain %.3g -> %s", node.id, depth, node.size,
                   kappa1, node.gain, "leaf" if node.gain < min_gain else f"{k} parts")
@@ -187,7 +228,8 @@ def hierarchical_refinement(
     A = np.array([f[0] for f in leaf_forms])
     S = np.array([f[1] for f in leaf_forms])
     if merge and final.max() > 0:
-        merged, A, S = merge_rigid_neighbours(ops, U, final, graph, lambda_max, forms=(A, S), floor=floor)
+        merged, A, S = merge_rigid_neighbours(ops, U, final, graph, lambda_max, forms=(A, S), points=points,
+                                              max_participation=max_participation)
         relabel_leaves(nodes, final, merged)
         final = merged
     return final, nodes, (A, S)
@@ -205,10 +247,10 @@ def relabel_leaves(nodes: list[Node], old: np.ndarray, new: np.ndarray) -> None:
             node.part = int(to[node.part])
 
 
-def smallest_kappa(A: np.ndarray, S: np.ndarray, *, floor: float = 0.0) -> float | None:
-    """``kappa_1`` of Eq. 13 for a region's reduced matrices, as :func:`refine_part`
-    reads it (None with fewer than two non-rigid fields)."""
-    kappa, _ = reduced_eigenproblem(A, S, floor=floor)
+def smallest_kappa(A: np.ndarray, S: np.ndarray) -> float | None:
+    """``kappa_1`` of Eq. 13 for a region's reduced matrices, every field counted
+    (None with fewer than two non-rigid fields)."""
+    kappa, _ = reduced_eigenproblem(A, S)
     return float(kappa[0]) if len(kappa) >= 2 else None
 
 
@@ -229,14 +271,22 @@ def split_gain(points: np.ndarray, region: np.ndarray, sub: np.ndarray, kappa1: 
 
 def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, graph: sp.spmatrix,
                            lambda_max: float, *, forms: tuple[np.ndarray, np.ndarray] | None = None,
-                           floor: float = 0.0):
-    """Merge adjacent parts whose union is a leaf of Sec. 6.3 (``kappa_1 > lambda_max``).
+                           points: np.ndarray | None = None, max_participation: float | None = None):
+    """Merge adjacent parts whose union would be a leaf of :func:`hierarchical_refinement`.
 
-    The pair with the largest ``kappa_1`` (the most rigid union) goes first,
-    then the unions are tested again, until none passes. The reduced matrices
-    of a union are the sums of its parts' (:func:`part_forms`), so each test
-    is one K x K eigenproblem. `forms`: the parts' reduced matrices, if known;
-    `floor`: as in :func:`refine_part`.
+    The union of parts i and j is a leaf when its ``kappa_1`` exceeds
+    `lambda_max` (Sec. 6.3) or, with `max_participation` and `points`, when
+    its softest field not rigid on it (:func:`nonrigid_fields`) deforms more
+    than that share of its points (the cut between them
+    is no joint: 0.74 across the halves of a test capsule, 0.46-0.50 across
+    the capsules' joints). With `points`, the pair whose cut stiffens least
+    (:func:`split_gain` of the union into i and j) goes first; otherwise the
+    most rigid union. Then the unions are tested again, until none passes.
+    The gain is not a merge test: the pairs of a good split into many parts
+    can each gain little. The reduced matrices of a union are the sums of
+    its parts' (:func:`part_forms`), so ``kappa_1`` and the gain are K x K
+    eigenproblems; the participation needs the union's softest field.
+    `forms`: the parts' reduced matrices, if known.
     Returns ``(labels, A, S)``: labels ``0..L-1`` in the order of the input's
     and the merged parts' reduced matrices.
     """
@@ -244,21 +294,42 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     J = int(labels.max()) + 1
     A, S = part_forms(ops, U, labels, J) if forms is None else (forms[0].copy(), forms[1].copy())
     g = sp.coo_matrix(graph)
-    known: dict = {}  # kappa_1 of the union of a pair, until one of them changes
+    own: dict = {}  # kappa_1 of each part, until it changes
+
+    def union_test(i, j):
+        """(kappa_1 of the union, its gain, whether the union is a leaf)."""
+        ku = smallest_kappa(A[i] + A[j], S[i] + S[j])
+        if ku is None:
+            return None, np.inf, False  # fewer than two non-rigid fields: left alone
+        region = (labels == i) | (labels == j)
+        gain = -ku  # without points: the most rigid union first
+        if points is not None:
+            for p in (i, j):
+                if p not in own:
+                    own[p] = smallest_kappa(A[p], S[p])
+            sub = np.where(labels == i, 0, np.where(labels == j, 1, -1))
+            gain = split_gain(points, region, sub, ku, [own[i], own[j]])
+        leaf = ku > lambda_max
+        if not leaf and max_participation is not None and points is not None:
+            lf = nonrigid_fields(ops, points, U, region, A[i] + A[j], S[i] + S[j], n_fields=8)
+            leaf = len(lf.kappa) > 0 and participation(lf.rigidity[region, :1])[0] > max_participation
+        return ku, gain, leaf
+
+    known: dict = {}  # the test of the union of a pair, until one of them changes
     while True:
         pairs = [tuple(p) for p in label_pairs(labels, g.row, g.col).tolist()]
-        for i, j in pairs:
-            if (i, j) not in known:
-                known[i, j] = smallest_kappa(A[i] + A[j], S[i] + S[j], floor=floor)
-        # a union with fewer than two non-rigid fields (kappa None) is left alone
-        passing = [(known[p], p) for p in pairs if known[p] is not None and known[p] > lambda_max]
+        for p in pairs:
+            if p not in known:
+                known[p] = union_test(*p)
+        passing = [(known[p][1], p) for p in pairs if known[p][2]]
         if not passing:
             break
-        k, (i, j) = max(passing)
-        log.debug("hierarchy: merge parts %d and %d (kappa1 %.3g > %.3g)", i, j, k, lambda_max)
+        _, (i, j) = min(passing)
+        log.debug("hierarchy: merge parts %d and %d (kappa1 %.3g, lambda %.3g)", i, j, known[i, j][0], lambda_max)
         labels[labels == j] = i
         A[i] += A[j]
         S[i] += S[j]
+        own.pop(i, None)
         known = {p: v for p, v in known.items() if i not in p and j not in p}
     out = np.full(len(labels), -1, np.int64)
     ok = labels >= 0

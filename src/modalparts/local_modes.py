@@ -17,14 +17,7 @@ Choices the paper leaves open:
   norm on I.
 - Fields rigid on I (``kappa`` below 1e-6 of the largest ``kappa``) carry no
   information about a partition of I and would get an unbounded articulation
-  weight; they are dropped. So are, with a `floor` (the hierarchy passes
-  0.3 ``lambda_1``, the lowest global eigenvalue), fields *nearly* rigid on
-  I: a combination of global modes can move I almost rigidly and put its
-  whole deformation just outside I, so that the little left inside bends
-  the rim of I only. No deformation of the whole shape is that soft, and
-  measured on the teddy of PSB 161, the body's four lowest fields were at
-  0.004-0.07 ``lambda_1``, then 0.7 and up: the four were such rims, and the
-  hierarchy cut the body into slices along them (41 parts instead of 7).
+  weight; they are dropped.
 """
 
 from __future__ import annotations
@@ -141,10 +134,10 @@ def update_forms(ops: ArapOperators, U: np.ndarray, A: np.ndarray, S: np.ndarray
     return A2, S2
 
 
-def reduced_eigenproblem(A: np.ndarray, S: np.ndarray, *, floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def reduced_eigenproblem(A: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eq. 13 in the span of the modes: ``(kappa, X)`` with ``A X = S X diag(kappa)``,
     ascending, on the range of `S`, without the fields rigid on the region
-    and those with ``kappa <= floor`` (the choices of the module docstring)."""
+    (the choices of the module docstring)."""
     A = 0.5 * (A + A.T)
     S = 0.5 * (S + S.T)
     b, V = np.linalg.eigh(S)
@@ -152,7 +145,7 @@ def reduced_eigenproblem(A: np.ndarray, S: np.ndarray, *, floor: float = 0.0) ->
     T = V[:, keep] / np.sqrt(b[keep])
     kappa, Y = sla.eigh(T.T @ A @ T)
     X = T @ Y
-    ok = (kappa > 1e-6 * max(abs(kappa).max(), 1e-300)) & (kappa > floor)
+    ok = kappa > 1e-6 * max(abs(kappa).max(), 1e-300)
     return kappa[ok], X[:, ok]
 
 
@@ -165,7 +158,6 @@ def local_fields(
     *,
     n_fields: int | None = None,
     with_articulation: bool = True,
-    floor: float = 0.0,
 ) -> LocalFields:
     """Solve Eq. 13 for a region given its reduced matrices.
 
@@ -178,14 +170,12 @@ def local_fields(
     n_fields : int or None   keep this many lowest fields (default: all)
     with_articulation : bool, default=True   also the articulation weights and local
         rigidity on the region (otherwise weights of 1 and ``rigidity`` None)
-    floor : float, default=0   fields with ``kappa <= floor`` are dropped as nearly rigid
-        on the region (module docstring)
 
     Returns
     -------
     LocalFields
     """
-    kappa, X = reduced_eigenproblem(A, S, floor=floor)
+    kappa, X = reduced_eigenproblem(A, S)
     if n_fields is not None:
         kappa, X = kappa[:n_fields], X[:, :n_fields]
     Z = U @ X

@@ -93,13 +93,6 @@ def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarr
     return out / out.sum(axis=1, keepdims=True)
 
 
-# with the hierarchy, fields with kappa below this fraction of lambda_1 are nearly rigid on their region
-# (Sec. 6.1 choice, modalparts.local_modes) in all of Sec. 6; PSB means with the hierarchy 0.145 at 0.1,
-# 0.136 at 0.3, 0.137 at 0.5 (docs/EXPERIMENTS.md). Without the hierarchy it is not applied: the
-# PSB mean moved by 0.001 (0.161 against 0.160) and the default figures were measured without it
-FIELD_FLOOR = 0.3
-
-
 def _min_part_size(n: int) -> int:
     """Smallest part kept: 0.2% of the analysis points, at least 8."""
     return max(8, int(0.002 * n))
@@ -144,7 +137,7 @@ def decompose(
     max_points: int = 20000,
     backend: str = "auto",
     refine: bool = True,
-    hierarchy: bool = False,
+    hierarchy: bool = True,
     cluster_modes: int | None = 20,
     stiffness=None,
     rigging: bool = True,
@@ -174,13 +167,13 @@ def decompose(
         How many of the lowest modes drive the initial clustering (Sec. 5.2);
         ``None`` uses all (the paper). The boundary optimization uses the
         span of all modes. See the module docstring for why.
-    hierarchy : bool, default=False
+    hierarchy : bool, default=True
         Refine every part hierarchically (Sec. 6.3): a part is split with
-        its own fields while its ``kappa_1`` is below ``lambda_Nt`` and the
-        split stiffens it; then adjacent parts whose union would stop the
-        refinement are merged (:func:`modalparts.hierarchy.hierarchical_refinement`).
-        Opt-in: it halves uniform capsules of a chain (a rod's bending
-        stiffens about as much when it is halved as a weak shoulder does when cut).
+        its own fields while its ``kappa_1`` is below ``lambda_Nt``, its
+        softest field has a joint and the split stiffens it; then adjacent
+        parts whose union would stop the refinement are merged
+        (:func:`modalparts.hierarchy.hierarchical_refinement`). ``False``
+        stops at the automatic count of Sec. 5 and the boundaries of Sec. 6.2.
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
@@ -264,14 +257,13 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
     log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
 
     point_labels = cl.labels
-    floor = FIELD_FLOOR * float(modes.values[0]) if hierarchy and refine else 0.0
     boundary = None
     forms = None  # U^T H_P U and U^T S_P U of the parts of `forms_labels`, shared by Sec. 6.2 and Sec. 7.1
     if refine and cl.n_parts > 1:
         t = time.perf_counter()
         forms, forms_labels = part_forms(ops, modes.vectors, cl.labels, cl.n_parts), cl.labels
         point_labels, sup, groups = optimize_boundaries(ops, prep.points, modes.vectors, a, cl.labels, W,
-                                                        cluster_modes=nc, forms=forms, data=data, floor=floor)
+                                                        cluster_modes=nc, forms=forms, data=data)
         boundary = {"supports": sup, "groups": groups}
         timings["boundary"] = time.perf_counter() - t
         changed = int(np.count_nonzero(point_labels != cl.labels))
@@ -285,14 +277,14 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
             forms = update_forms(ops, modes.vectors, *forms, forms_labels, point_labels)
         point_labels, nodes, forms = hierarchical_refinement(
             ops, prep.points, modes.vectors, float(modes.values[nc - 1]), point_labels, W, lengths, cluster_modes=nc,
-            forms=forms, floor=floor,
+            forms=forms,
         )
         forms_labels = point_labels
         if refine and point_labels.max() > 0:
             # the boundaries between leaves of different parents, or of merged
             # leaves, were never optimized together: Sec. 6.2 once more
             point_labels, _, _ = optimize_boundaries(ops, prep.points, modes.vectors, a, point_labels, W,
-                                                     cluster_modes=nc, forms=forms, data=data, floor=floor)
+                                                     cluster_modes=nc, forms=forms, data=data)
             point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
             relabel_leaves(nodes, forms_labels, point_labels)
         tree = [n.as_dict() for n in nodes]
@@ -354,8 +346,7 @@ def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max
     points, W = state["points"], state["W"]
     ops = arap_operators(points, W)
     sub, kappa1 = refine_part(ops, points, state["vectors"], region, W, _lengths(points, W), n_parts=n_parts,
-                              max_parts=max_parts, cluster_modes=int(state["cluster_modes"]),
-                              floor=FIELD_FLOOR * float(np.asarray(state["values"])[0]))
+                              max_parts=max_parts, cluster_modes=int(state["cluster_modes"]))
     sub = merge_small_parts(sub, W, _min_part_size(len(points)))
     k = int(sub.max()) + 1
     new_ids = [part] + list(range(n_old, n_old + k - 1))

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["FitData", "fit_data", "fit_parts", "fit_sets", "local_errors", "assigned_errors"]
+__all__ = ["FitData", "fit_data", "fit_parts", "fit_sets", "local_errors", "assigned_errors", "nonrigid_fraction"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,3 +133,16 @@ def assigned_errors(data: FitData, X: np.ndarray, labels: np.ndarray) -> np.ndar
         d[:, 2] -= c[0][None] * P[:, 1:2] - c[1][None] * P[:, 0:1]
         out[idx] = np.einsum("nak,nak,k->n", d, d, data.a)
     return out
+
+
+def nonrigid_fraction(points: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """For each field (column of `U`, (3n, K), on `points` (n, 3)) the share of its
+    squared norm that no linearized rigid motion of all the points explains:
+    0 for a field rigid on them, 1 for one orthogonal to every rigid motion."""
+    n = len(points)
+    K = np.asarray(U).shape[1]
+    data = fit_data(points, U, np.ones(K))
+    X = fit_parts(data, np.zeros(n, np.int64), 1)[0]  # (6, K)
+    fitted = X[:3].T[None] + np.cross(X[3:].T[None], data.P[:, None, :])  # (n, K, 3)
+    resid = ((data.U - fitted.transpose(0, 2, 1)) ** 2).sum(axis=(0, 1))
+    return resid / np.maximum((data.U**2).sum(axis=(0, 1)), 1e-300)
