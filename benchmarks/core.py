@@ -49,7 +49,7 @@ print(json.dumps({"n_input": len(shape.points), "n_analysis": len(dec.prepared.p
 """
 
 
-def run_case(kind, path, backend="auto", hierarchy=True):
+def run_case(kind, path, backend="auto", hierarchy=False):
     r = subprocess.run([sys.executable, "-c", CASE, kind, str(path), backend, "1" if hierarchy else "0"],
                        capture_output=True, text=True)
     if r.returncode:
@@ -65,7 +65,7 @@ def speed(data: Path):
     horse = data / "meshes" / "horse-48k.ply"
     cases = [
         ("horse-48k mesh", "mesh", horse),
-        ("horse-48k mesh, --no-hierarchy", "mesh-nohier", horse),
+        ("horse-48k mesh, --hierarchy", "mesh-hier", horse),
         ("horse-48k mesh, SuperLU fallback", "mesh-splu", horse),
         ("PSB 281 armadillo", "mesh", data / "psb-dev" / "off" / "281.off"),
         ("horse subdivided (776k-vertex mesh)", "subdivided", horse),
@@ -73,7 +73,7 @@ def speed(data: Path):
     ]
     for name, kind, path in cases:
         backend = "splu" if kind.endswith("-splu") else "auto"
-        r = run_case(kind.split("-")[0], path, backend, hierarchy=not kind.endswith("-nohier"))
+        r = run_case(kind.split("-")[0], path, backend, hierarchy=kind.endswith("-hier"))
         if "error" in r:
             print(f"| {name} | failed: {r['error']} |")
             continue

@@ -1,7 +1,7 @@
 """Pose independence: decompose the horse in its 10 poses (identical connectivity)
 and compare every pair's labels vertex by vertex (1 - Rand index).
 
-    python benchmarks/poses.py [--data ../shared/data] [--no-refine] [--no-hierarchy]
+    python benchmarks/poses.py [--data ../shared/data] [--no-refine] [--hierarchy]
 
 Target (issue 3): any two poses agree to 1 - Rand index <= 0.05.
 """
@@ -23,7 +23,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--no-refine", dest="refine", action="store_false")
-    ap.add_argument("--no-hierarchy", dest="hierarchy", action="store_false")
+    ap.add_argument("--hierarchy", action="store_true")
     args = ap.parse_args()
     files = sorted((args.data / "poses" / "horse").glob("*.obj"), key=lambda p: int(p.stem))
     runs = [mp.decompose(mp.load(f), refine=args.refine, hierarchy=args.hierarchy, rigging=False) for f in files]

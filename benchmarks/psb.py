@@ -1,7 +1,7 @@
 """Princeton Segmentation Benchmark: modalparts against the human segmentations.
 
     python benchmarks/psb.py DATA_DIR [--out DIR] [--models 1,81] [--parts auto|benchmark]
-                             [--reuse] [--markdown PATH] [--input mesh|cloud] [--no-hierarchy]
+                             [--reuse] [--markdown PATH] [--input mesh|cloud] [--hierarchy]
 
 DATA_DIR is laid out like ../shared/data/psb-dev: ``off/<id>.off`` and
 ``seg/<id>/*.seg`` (the human segmentations), optionally ``nSeg-ByModel.txt``
@@ -80,7 +80,7 @@ def target_counts(data: Path) -> list[int]:
 
 
 def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int], reuse: bool,
-              cloud: bool = False, hierarchy: bool = True) -> dict:
+              cloud: bool = False, hierarchy: bool = False) -> dict:
     shape = load(data / "off" / f"{mid}.off")
     human_files = sorted((data / "seg" / str(mid)).glob("*.seg"))
     humans = [np.loadtxt(p, dtype=np.int64, ndmin=1) for p in human_files]
@@ -246,8 +246,7 @@ def main(argv=None) -> int:
     ap.add_argument("--markdown", type=Path, metavar="PATH", help="also write the tables to this Markdown file")
     ap.add_argument("--input", choices=("mesh", "cloud"), default="mesh",
                     help="decompose the mesh, or its vertices alone as a point cloud (faces labelled from them)")
-    ap.add_argument("--no-hierarchy", dest="hierarchy", action="store_false",
-                    help="without the hierarchical refinement (Sec. 6.3), as decompose(hierarchy=False)")
+    ap.add_argument("--hierarchy", action="store_true", help="with the hierarchical refinement (Sec. 6.3)")
     args = ap.parse_args(argv)
     if not (args.data / "off").is_dir():
         raise SystemExit(f"psb.py: {args.data} has no off/ folder")
@@ -275,7 +274,7 @@ def main(argv=None) -> int:
         images = "\n".join(f"![{title}]({os.path.relpath(p, md.parent)})" for (_, title), p in zip(CHARTS, pngs,
                                                                                                   strict=True))
         md.write_text(
-            f"## Princeton Segmentation Benchmark ({args.input} input{'' if args.hierarchy else ', no hierarchy'})\n\n"
+            f"## Princeton Segmentation Benchmark ({args.input} input{', hierarchy' if args.hierarchy else ''})\n\n"
             f"Regenerate: `{command}`\n\n"
             f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC; {machine()}; part count: {args.parts}; "
             f"input: {args.input}; hierarchy: {'yes' if args.hierarchy else 'no'}.\n\n"

@@ -67,20 +67,20 @@ def main(argv=None) -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     data = str(args.data)
     # section files beside RESULTS.md, so the pictures they link are relative to docs/
-    md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_no_hierarchy", "robustness", "count", "rigs",
+    md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_hierarchy", "robustness", "count", "rigs",
                                                    "counts")}
     jobs = [
         ("psb", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb"), "--markdown", str(md["psb"])]),
         ("psb_cloud", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_cloud"), "--input", "cloud",
                        "--markdown", str(md["psb_cloud"])]),
-        ("psb_no_hierarchy", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_no_hierarchy"),
-                              "--no-hierarchy", "--markdown", str(md["psb_no_hierarchy"])]),
+        ("psb_hierarchy", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_hierarchy"), "--hierarchy",
+                           "--markdown", str(md["psb_hierarchy"])]),
         ("counts", ["benchmarks/counts.py", "--markdown", str(md["counts"])]),
         ("robustness", ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / "robustness"),
                         "--markdown", str(md["robustness"])]),
         ("count", ["benchmarks/count_independence.py", "--data", data, "--markdown", str(md["count"])]),
         ("poses", ["benchmarks/poses.py", "--data", data]),
-        ("poses_no_hierarchy", ["benchmarks/poses.py", "--data", data, "--no-hierarchy"]),
+        ("poses_hierarchy", ["benchmarks/poses.py", "--data", data, "--hierarchy"]),
         ("rigs", ["benchmarks/rigs.py", "--data", data, "--markdown", str(md["rigs"])]),
         ("speed", ["benchmarks/core.py", "speed", "--data", data]),
     ]

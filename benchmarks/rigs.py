@@ -3,8 +3,8 @@
     python benchmarks/rigs.py [--data ../shared/data] [--markdown PATH] [--models cow cheburashka]
 
 For the cow and the cheburashka, with the automatic part count, with the artist's bone count
-(``n_parts`` = number of artist bones that carry weight), both with the hierarchical refinement
-(the default), and with the automatic count without it (``hierarchy=False``):
+(``n_parts`` = number of artist bones that carry weight), and with the automatic count plus the
+hierarchical refinement (``hierarchy=True``):
 
 - ``1-RI``: our parts (``dec.labels``) vs the argmax of the artist weights, 1 - Rand index over
   vertices (target <= 0.15);
@@ -161,14 +161,14 @@ def pose_errors(rest, posed, labels, weights, n, diag):
     return float(d.mean()), float(d.max())
 
 
-def evaluate(name, shape, W_art, J_art, bones, poses, n_parts, notes, hierarchy=True):
+def evaluate(name, shape, W_art, J_art, bones, poses, n_parts, notes, hierarchy=False):
     rest = shape.points
     diag = float(np.linalg.norm(np.ptp(rest, axis=0)))
     art_labels = np.argmax(W_art, axis=1)
     B = W_art.shape[1]
     t = time.perf_counter()
-    row = {"model": name, "requested": ("auto" if n_parts is None else str(n_parts)) + ("" if hierarchy
-                                                                                          else ", no hierarchy")}
+    row = {"model": name, "requested": ("auto" if n_parts is None else str(n_parts)) + (" + hierarchy" if hierarchy
+                                                                                          else "")}
     try:
         dec = mp.decompose(shape, rng=0, n_parts=n_parts, hierarchy=hierarchy)
     except Exception as exc:  # the rig stage failed: keep the parts-only measures
@@ -357,7 +357,7 @@ def main():
                 err = np.linalg.norm(pose_vertices(shape.points, W, A) - P, axis=1).max() / diag
                 notes.append(f"{name}: {stem}.obj = LBS of the artist weights with {stem}.Tmat up to {pct(err)} "
                              f"of the diagonal (max vertex)")
-        for n_parts, hierarchy in ((None, True), (carry, True), (None, False)):
+        for n_parts, hierarchy in ((None, False), (carry, False), (None, True)):
             print(f"[{name}] decompose n_parts={n_parts or 'auto'} hierarchy={hierarchy} ...", flush=True)
             rows.append(evaluate(name, shape, W, J, bones, poses if name == "cow" else [], n_parts, notes,
                                  hierarchy=hierarchy))

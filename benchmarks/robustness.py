@@ -293,7 +293,7 @@ def psb_score(face_labels: np.ndarray, humans: list) -> float:
 
 def decompose(shape: mp.Shape):
     t = time.perf_counter()
-    dec = mp.decompose(shape, rng=0, refine=True, hierarchy=True, rigging=False)
+    dec = mp.decompose(shape, rng=0, refine=True, hierarchy=False, rigging=False)
     return dec, time.perf_counter() - t
 
 

@@ -91,7 +91,7 @@ def test_hierarchy_keeps_capsules_whole_and_cuts_the_joints():
     # a capsule's softest field bends it all along: no joint, so it is not halved; the
     # paper's stop alone (kappa_1 > lambda_Nt) halves every capsule of this chain
     p, f, lab = capsule_chain(4)
-    dec = decompose(Shape(p, f), n_parts=4, rigging=False)
+    dec = decompose(Shape(p, f), n_parts=4, hierarchy=True, rigging=False)
     assert dec.n_parts == 4 and agreement(dec.labels, lab) >= 0.95
     tree = dec.hierarchy
     assert all(n["depth"] == 0 for n in tree)  # no part was split

@@ -67,11 +67,8 @@ def _add_decompose_options(p):
     p.add_argument("--no-refine", dest="refine", action="store_false",
                    help="skip Sec. 6, the boundary optimization and the hierarchy (give the initial "
                         "decomposition of Sec. 5)")
-    p.add_argument("--no-hierarchy", dest="hierarchy", action="store_false",
-                   help="skip the hierarchical refinement of Sec. 6.3 (stop at the automatic count and the "
-                        "boundaries of Sec. 6.2)")
-    p.add_argument("--hierarchy", dest="hierarchy", action="store_true", help=argparse.SUPPRESS)  # the default
-    p.set_defaults(hierarchy=True)
+    p.add_argument("--hierarchy", action="store_true", help="hierarchical refinement, Sec. 6.3")
+    p.add_argument("--no-hierarchy", dest="hierarchy", action="store_false", help="without it (the default)")
     p.add_argument("--no-rig", dest="rigging", action="store_false",
                    help="skip the weights and skeleton (weights.npy, skeleton.json, rig.glb, skeleton.bvh, rig.txt)")
     p.add_argument("--no-preview", action="store_true", help="skip preview.png")
@@ -98,8 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "repeatable")
     q.add_argument("-o", "--output", metavar="PNG", help="picture to write (default OUTDIR/posed.png)")
     q.add_argument("--mesh", metavar="PLY", help="also write the posed shape as PLY (float64 coordinates)")
-    d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
+    d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/, with the "
+                                    "hierarchical refinement")
     _add_decompose_options(d)
+    # the whole of Sec. 6: without the hierarchy the automatic count stops at the cow's first knee,
+    # its tail (2 parts); refined, the cow gets its legs, head, ears and tail (11 parts)
+    d.set_defaults(hierarchy=True)
     evaluate.add_parser(sub)
     return parser
 

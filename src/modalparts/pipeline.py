@@ -137,7 +137,7 @@ def decompose(
     max_points: int = 20000,
     backend: str = "auto",
     refine: bool = True,
-    hierarchy: bool = True,
+    hierarchy: bool = False,
     cluster_modes: int | None = 20,
     stiffness=None,
     rigging: bool = True,
@@ -167,13 +167,14 @@ def decompose(
         How many of the lowest modes drive the initial clustering (Sec. 5.2);
         ``None`` uses all (the paper). The boundary optimization uses the
         span of all modes. See the module docstring for why.
-    hierarchy : bool, default=True
+    hierarchy : bool, default=False
         Refine every part hierarchically (Sec. 6.3): a part is split with
         its own fields while its ``kappa_1`` is below ``lambda_Nt``, its
         softest field has a joint and the split stiffens it; then adjacent
         parts whose union would stop the refinement are merged
-        (:func:`modalparts.hierarchy.hierarchical_refinement`). ``False``
-        stops at the automatic count of Sec. 5 and the boundaries of Sec. 6.2.
+        (:func:`modalparts.hierarchy.hierarchical_refinement`). Opt-in: its
+        decisions at weak joints flip under perturbations that the default
+        absorbs (PSB 201 resampled: 5 parts -> 2; noise on PSB 1: 8 -> 5).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
