@@ -23,8 +23,7 @@ import scipy.sparse as sp
 from .articulation import participation
 from .clustering import cluster, label_pairs
 from .energy import ArapOperators
-from .local_modes import local_fields, part_forms, reduced_eigenproblem
-from .local_modes import LocalFields
+from .local_modes import LocalFields, local_fields, part_forms, reduced_eigenproblem
 from .rigid_fit import fit_data, nonrigid_fraction
 
 __all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "nonrigid_fields",
