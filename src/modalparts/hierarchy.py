@@ -170,7 +170,7 @@ def hierarchical_refinement(
     split (with 6 the cow's first split was front against back). Measured on
     the 9 PSB models (``benchmarks/psb.py``, mean 1 - RI; docs/EXPERIMENTS.md
     has the rules tried on the way): the paper's stop 0.173, these tests
-    0.14, the automatic count without the hierarchy 0.160.
+    0.147, the automatic count without the hierarchy 0.160.
 
     With `merge`, adjacent leaves whose union would itself be a leaf
     (:func:`merge_rigid_neighbours`) are merged. Refinement alone only
@@ -300,16 +300,16 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
         ku = smallest_kappa(A[i] + A[j], S[i] + S[j])
         if ku is None:
             return None, np.inf, False  # fewer than two non-rigid fields: left alone
+        if points is None:  # the most rigid union first
+            return ku, -ku, ku > lambda_max
         region = (labels == i) | (labels == j)
-        gain = -ku  # without points: the most rigid union first
-        if points is not None:
-            for p in (i, j):
-                if p not in own:
-                    own[p] = smallest_kappa(A[p], S[p])
-            sub = np.where(labels == i, 0, np.where(labels == j, 1, -1))
-            gain = split_gain(points, region, sub, ku, [own[i], own[j]])
+        for p in (i, j):
+            if p not in own:
+                own[p] = smallest_kappa(A[p], S[p])
+        sub = np.where(labels == i, 0, np.where(labels == j, 1, -1))
+        gain = split_gain(points, region, sub, ku, [own[i], own[j]])
         leaf = ku > lambda_max
-        if not leaf and max_participation is not None and points is not None:
+        if not leaf and max_participation is not None:
             lf = nonrigid_fields(ops, points, U, region, A[i] + A[j], S[i] + S[j], n_fields=8)
             leaf = len(lf.kappa) > 0 and participation(lf.rigidity[region, :1])[0] > max_participation
         return ku, gain, leaf

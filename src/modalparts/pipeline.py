@@ -89,7 +89,7 @@ def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarr
         w = w * (np.take_along_axis(own, dom, axis=1) > 0)
         w[:, 0] += (w.sum(axis=1) == 0)
         out = np.einsum("nk,nkj->nj", w, weights[nn]) / w.sum(axis=1, keepdims=True)
-    out = (out / out.sum(axis=1, keepdims=True)).astype(np.float32)
+    out = out.astype(np.float32)
     return out / out.sum(axis=1, keepdims=True)
 
 
@@ -281,7 +281,7 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
             forms=forms,
         )
         forms_labels = point_labels
-        if refine and point_labels.max() > 0:
+        if point_labels.max() > 0:
             # the boundaries between leaves of different parents, or of merged
             # leaves, were never optimized together: Sec. 6.2 once more
             point_labels, _, _ = optimize_boundaries(ops, prep.points, modes.vectors, a, point_labels, W,
