@@ -238,6 +238,11 @@ def evaluate(name, shape, W_art, J_art, bones, poses, n_parts, notes, hierarchy=
     merged = {k: v for k, v in merged.items() if len(v) > 1}
     diagn.append(f"artist bones split over several of our parts (each >= 15% of the bone): {split or 'none'}; "
                  f"our parts spanning several artist bones (each >= 15% of the part): {merged or 'none'}")
+    # how much of 1-RI is granularity: each of our parts relabelled by the artist bone holding most of it
+    # (our extra cuts inside one bone undone), and each artist bone by our part holding most of it
+    diagn.append(f"granularity: 1-RI {row['ri']:.3f}; with our parts that lie mostly in one artist bone merged "
+                 f"{rand_distance(C.argmax(axis=1)[dec.labels], art_labels):.3f}; with the artist bones that lie "
+                 f"mostly in one part of ours merged {rand_distance(dec.labels, C.argmax(axis=0)[art_labels]):.3f}")
     worst = np.argsort(-d_h)[:4]
     diagn.append("farthest artist joints from our heads: " + ", ".join(
         f"tgf {j + 1} at {d_h[j] / diag:.1%} (nearest head = joint {i_h[j]})" for j in worst))

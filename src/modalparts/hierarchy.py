@@ -142,6 +142,7 @@ def hierarchical_refinement(
     forms: tuple[np.ndarray, np.ndarray] | None = None,
     min_gain: float = 1.5,
     max_participation: float | None = 0.65,
+    merge_gain: float = 10.0,
 ):
     """Refine every part recursively (Sec. 6.3), then merge what should not have been split.
 
@@ -172,7 +173,8 @@ def hierarchical_refinement(
     has the rules tried on the way): the paper's stop 0.173, these tests
     0.147, the automatic count without the hierarchy 0.160.
 
-    With `merge`, adjacent leaves whose union would itself be a leaf
+    With `merge`, adjacent leaves whose union would itself be a leaf and
+    whose cut stiffens them by less than `merge_gain`
     (:func:`merge_rigid_neighbours`) are merged. Refinement alone only
     splits, so a start with too many parts stays too fine: the paper's claim
     that the hierarchy converges to one result from 5 or from 12 initial
@@ -228,7 +230,7 @@ def hierarchical_refinement(
     S = np.array([f[1] for f in leaf_forms])
     if merge and final.max() > 0:
         merged, A, S = merge_rigid_neighbours(ops, U, final, graph, lambda_max, forms=(A, S), points=points,
-                                              max_participation=max_participation)
+                                              max_participation=max_participation, merge_gain=merge_gain)
         relabel_leaves(nodes, final, merged)
         final = merged
     return final, nodes, (A, S)
@@ -270,7 +272,8 @@ def split_gain(points: np.ndarray, region: np.ndarray, sub: np.ndarray, kappa1: 
 
 def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, graph: sp.spmatrix,
                            lambda_max: float, *, forms: tuple[np.ndarray, np.ndarray] | None = None,
-                           points: np.ndarray | None = None, max_participation: float | None = None):
+                           points: np.ndarray | None = None, max_participation: float | None = None,
+                           merge_gain: float = 10.0):
     """Merge adjacent parts whose union would be a leaf of :func:`hierarchical_refinement`.
 
     The union of parts i and j is a leaf when its ``kappa_1`` exceeds
@@ -281,8 +284,19 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     the capsules' joints). With `points`, the pair whose cut stiffens least
     (:func:`split_gain` of the union into i and j) goes first; otherwise the
     most rigid union. Then the unions are tested again, until none passes.
-    The gain is not a merge test: the pairs of a good split into many parts
-    can each gain little. The reduced matrices of a union are the sums of
+
+    With `points`, a pair whose cut stiffens the union by `merge_gain` or
+    more is a joint and stays cut, whatever the tests above say. Small
+    unions pass ``kappa_1 > lambda_max`` across real joints (``kappa_1``
+    grows as a region shrinks), and a union of many parts bends all along:
+    without this bound PSB 1 with 0.5% noise merged its torso, arms and head
+    (unions at ``kappa_1`` 0.01-0.07 ``lambda_max``) and its knees (gain
+    4.0-4.6) and scored 0.19 against its clean result, PSB 201 resampled fell
+    from 5 parts to 2 (0.38), and PSB 1 as a cloud 0.24 against the humans
+    (mesh 0.095). The merges of clean results gain 0.74-0.85. 3 was measured
+    against 1.5, 2.2 and 4.5 (``docs/EXPERIMENTS.md``). The gain alone is no
+    merge test: the pairs of a good split into many parts can each gain
+    little. The reduced matrices of a union are the sums of
     its parts' (:func:`part_forms`), so ``kappa_1`` and the gain are K x K
     eigenproblems; the participation needs the union's softest field.
     `forms`: the parts' reduced matrices, if known.
@@ -308,6 +322,8 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
                 own[p] = smallest_kappa(A[p], S[p])
         sub = np.where(labels == i, 0, np.where(labels == j, 1, -1))
         gain = split_gain(points, region, sub, ku, [own[i], own[j]])
+        if gain >= merge_gain:
+            return ku, gain, False  # the cut between them stiffens both: a joint
         leaf = ku > lambda_max
         if not leaf and max_participation is not None:
             lf = nonrigid_fields(ops, points, U, region, A[i] + A[j], S[i] + S[j], n_fields=8)
@@ -324,7 +340,8 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
         if not passing:
             break
         _, (i, j) = min(passing)
-        log.debug("hierarchy: merge parts %d and %d (kappa1 %.3g, lambda %.3g)", i, j, known[i, j][0], lambda_max)
+        log.debug("hierarchy: merge parts %d and %d (kappa1 %.3g, lambda %.3g, gain %.3g)", i, j, known[i, j][0],
+                  lambda_max, known[i, j][1])
         labels[labels == j] = i
         A[i] += A[j]
         S[i] += S[j]
