@@ -1,7 +1,7 @@
 """Princeton Segmentation Benchmark: modalparts against the human segmentations.
 
     python benchmarks/psb.py DATA_DIR [--out DIR] [--models 1,81] [--parts auto|benchmark]
-                             [--reuse] [--markdown PATH] [--input mesh|cloud] [--hierarchy]
+                             [--reuse] [--markdown PATH] [--input mesh|cloud] [--hierarchy] [--creases]
 
 DATA_DIR is laid out like ../shared/data/psb-dev: ``off/<id>.off`` and
 ``seg/<id>/*.seg`` (the human segmentations), optionally ``nSeg-ByModel.txt``
@@ -80,7 +80,7 @@ def target_counts(data: Path) -> list[int]:
 
 
 def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int], reuse: bool,
-              cloud: bool = False, hierarchy: bool = False) -> dict:
+              cloud: bool = False, hierarchy: bool = False, creases: bool = False) -> dict:
     shape = load(data / "off" / f"{mid}.off")
     human_files = sorted((data / "seg" / str(mid)).glob("*.seg"))
     humans = [np.loadtxt(p, dtype=np.int64, ndmin=1) for p in human_files]
@@ -97,10 +97,10 @@ def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int]
         t = time.perf_counter()
         if cloud:  # the vertices alone, as a point cloud; faces take their vertices' parts
             dec = decompose(Shape(shape.points, None, name=shape.name), n_parts=n_parts, hierarchy=hierarchy,
-                            rigging=False)
+                            creases=creases, rigging=False)
             labels = face_labels_from_vertices(shape.faces, dec.labels)
         else:
-            dec = decompose(shape, n_parts=n_parts, hierarchy=hierarchy, rigging=False)
+            dec = decompose(shape, n_parts=n_parts, hierarchy=hierarchy, creases=creases, rigging=False)
             labels = dec.face_labels
         seconds = time.perf_counter() - t
         write_seg(seg_path, labels)
@@ -247,6 +247,7 @@ def main(argv=None) -> int:
     ap.add_argument("--input", choices=("mesh", "cloud"), default="mesh",
                     help="decompose the mesh, or its vertices alone as a point cloud (faces labelled from them)")
     ap.add_argument("--hierarchy", action="store_true", help="with the hierarchical refinement (Sec. 6.3)")
+    ap.add_argument("--creases", action="store_true", help="with the boundaries moved onto creases")
     args = ap.parse_args(argv)
     if not (args.data / "off").is_dir():
         raise SystemExit(f"psb.py: {args.data} has no off/ folder")
@@ -257,7 +258,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     for mid in ids:
         r = run_model(args.data, args.out, mid, parts=args.parts, targets=targets, reuse=args.reuse,
-                      cloud=args.input == "cloud", hierarchy=args.hierarchy)
+                      cloud=args.input == "cloud", hierarchy=args.hierarchy, creases=args.creases)
         say(f"model {mid} ({r['category']}, {r['faces']} faces): {r['parts']} parts, decompose {fmt(r['seconds'])} s, "
             f"evaluation {r['eval_seconds']:.2f} s; 1-RI {fmt(r['ours']['rand_distance'])} "
             f"(humans {fmt(r['human']['rand_distance'] if r['human'] else None)})")
@@ -274,10 +275,12 @@ def main(argv=None) -> int:
         images = "\n".join(f"![{title}]({os.path.relpath(p, md.parent)})" for (_, title), p in zip(CHARTS, pngs,
                                                                                                   strict=True))
         md.write_text(
-            f"## Princeton Segmentation Benchmark ({args.input} input{', hierarchy' if args.hierarchy else ''})\n\n"
+            f"## Princeton Segmentation Benchmark ({args.input} input{', hierarchy' if args.hierarchy else ''}"
+            f"{', creases' if args.creases else ''})\n\n"
             f"Regenerate: `{command}`\n\n"
             f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC; {machine()}; part count: {args.parts}; "
-            f"input: {args.input}; hierarchy: {'yes' if args.hierarchy else 'no'}.\n\n"
+            f"input: {args.input}; hierarchy: {'yes' if args.hierarchy else 'no'}; "
+            f"creases: {'yes' if args.creases else 'no'}.\n\n"
             + text + "\n" + images + "\n"
         )
         say(f"wrote {md}")

@@ -1,7 +1,7 @@
 """Robustness (the paper's Fig. 7 and more): perturb a model, decompose again, compare with the clean result.
 
     python benchmarks/robustness.py [--data ../shared/data] [--models horse 1 81 201] [--out /tmp/bench-out]
-                                    [--markdown PATH] [--perturbations NAME ...] [--seed 0] [--hierarchy]
+                                    [--markdown PATH] [--perturbations NAME ...] [--seed 0] [--hierarchy] [--creases]
 
 Models: ``horse`` (or any ``NAME`` with ``DATA/poses/NAME/1.obj``), a PSB id (``DATA/psb-dev/off/<id>.off``,
 scored against its human segmentations too) or a path to a mesh file. Default: the horse and PSB 1, 81, 201.
@@ -291,15 +291,18 @@ def psb_score(face_labels: np.ndarray, humans: list) -> float:
     return float(np.mean([rand_distance(face_labels, h) for h in humans]))
 
 
-def decompose(shape: mp.Shape, hierarchy: bool = False):
+OPTIONS = {"hierarchy": False, "creases": False}  # decompose's options, from the command line
+
+
+def decompose(shape: mp.Shape):
     t = time.perf_counter()
-    dec = mp.decompose(shape, rng=0, refine=True, hierarchy=hierarchy, rigging=False)
+    dec = mp.decompose(shape, rng=0, refine=True, rigging=False, **OPTIONS)
     return dec, time.perf_counter() - t
 
 
-def run_model(model: Model, names: list[str], seed: int, hierarchy: bool = False) -> tuple[list[Row], dict | None]:
+def run_model(model: Model, names: list[str], seed: int) -> tuple[list[Row], dict | None]:
     say(f"[{model.name}] clean: {len(model.shape.points)} vertices ...")
-    clean, secs = decompose(model.shape, hierarchy)
+    clean, secs = decompose(model.shape)
     rows = [Row(model.name, "clean", float("nan"), len(model.shape.points), clean.n_parts, clean.n_parts, secs,
                 f"{len(model.shape.points)} vertices", clean, clean.labels, np.arange(len(model.shape.points)))]
     psb = None
@@ -310,7 +313,7 @@ def run_model(model: Model, names: list[str], seed: int, hierarchy: bool = False
             say(f"[{model.name}] {name}: not applicable, skipped")
             continue
         say(f"[{model.name}] {name}: {p.note} ...")
-        dec, secs = decompose(p.shape, hierarchy)
+        dec, secs = decompose(p.shape)
         idx, lab = carry(model, p, dec.labels)
         score = rand_distance(clean.labels[idx], lab)
         rows.append(Row(model.name, name, score, len(idx), clean.n_parts, dec.n_parts, secs, p.note, dec, lab, idx))
@@ -409,14 +412,16 @@ def main(argv=None) -> None:
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hierarchy", action="store_true", help="decompose with the hierarchy (Sec. 6.3)")
+    ap.add_argument("--creases", action="store_true", help="decompose with the boundaries moved onto creases")
     args = ap.parse_args(argv)
+    OPTIONS.update(hierarchy=args.hierarchy, creases=args.creases)
     tokens = [t for m in args.models for t in m.split(",") if t]
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     all_rows, psb, pictures = [], [], []
     for token in tokens:
         model = load_model(args.data, token)
-        rows, p = run_model(model, args.perturbations, args.seed, args.hierarchy)
+        rows, p = run_model(model, args.perturbations, args.seed)
         all_rows += rows
         if p:
             psb.append(p)
@@ -429,7 +434,8 @@ def main(argv=None) -> None:
     print(f"\ntotal {time.perf_counter() - t0:.0f} s; pictures: {', '.join(map(str, pictures))}")
     if args.markdown:
         cmd = "python benchmarks/robustness.py " + shlex.join(sys.argv[1:] if argv is None else argv)
-        head = ["## Robustness (Fig. 7)", "", f"Regenerate: `{cmd}`", "",
+        opts = ", ".join(k for k, v in OPTIONS.items() if v)
+        head = [f"## Robustness (Fig. 7){f', {opts}' if opts else ''}", "", f"Regenerate: `{cmd}`", "",
                 f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.platform()}, "
                 f"{platform.processor() or platform.machine()}, modalparts {mp.__version__}", ""]
         rel = args.markdown.resolve().parent

@@ -119,6 +119,23 @@ def test_refine_splits_one_part_without_recomputing_modes(tmp_path):
         assert len(np.unique(before[labels == new])) == 1
 
 
+def test_creases_on_decompose_and_on_refine(tmp_path):
+    from shapes import agreement
+
+    p, f, lab = capsule_chain(4)
+    src = tmp_path / "chain.obj"
+    trimesh.Trimesh(p, f, process=False).export(src)
+    out = tmp_path / "out"
+    assert main(["-q", "decompose", str(src), "-o", str(out), "--parts", "2", "--creases", "--no-preview",
+                 "--no-rig"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["parameters"]["creases"] is True and "creases" in summary["timings"]
+    # the refined part's new boundary moves onto its crease too
+    assert main(["-q", "refine", str(out), "--part", "0", "--parts", "2", "--no-preview"]) == 0
+    assert main(["-q", "refine", str(out), "--part", "1", "--parts", "2", "--no-preview"]) == 0
+    assert agreement(np.loadtxt(out / "labels.txt", dtype=int), lab) >= 0.97
+
+
 @pytest.mark.parametrize(
     "args, message",
     [(["refine", "{tmp}"], "holds no modes.npz"), (["refine", "{out}", "--part", "7"], "part id in 0..1")],

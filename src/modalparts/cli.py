@@ -69,6 +69,10 @@ def _add_decompose_options(p):
                         "decomposition of Sec. 5)")
     p.add_argument("--hierarchy", action="store_true", help="hierarchical refinement, Sec. 6.3")
     p.add_argument("--no-hierarchy", dest="hierarchy", action="store_false", help="without it (the default)")
+    p.add_argument("--creases", action="store_true",
+                   help="move every part boundary onto the cheapest cut across concave creases nearby (not in the "
+                        "paper; better on clean meshes, less robust to noise)")
+    p.add_argument("--no-creases", dest="creases", action="store_false", help="without it (the default)")
     p.add_argument("--no-rig", dest="rigging", action="store_false",
                    help="skip the weights and skeleton (weights.npy, skeleton.json, rig.glb, skeleton.bvh, rig.txt)")
     p.add_argument("--no-preview", action="store_true", help="skip preview.png")
@@ -307,6 +311,7 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
         cluster_modes=args.cluster_modes,
         refine=args.refine,
         hierarchy=args.hierarchy,
+        creases=args.creases,
         rigging=args.rigging,
         rng=args.seed,
     )

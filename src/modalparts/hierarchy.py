@@ -286,15 +286,14 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     most rigid union. Then the unions are tested again, until none passes.
 
     With `points`, a pair whose cut stiffens the union by `merge_gain` or
-    more is a joint and stays cut, whatever the tests above say. Small
-    unions pass ``kappa_1 > lambda_max`` across real joints (``kappa_1``
-    grows as a region shrinks), and a union of many parts bends all along:
-    without this bound PSB 1 with 0.5% noise merged its torso, arms and head
-    (unions at ``kappa_1`` 0.01-0.07 ``lambda_max``) and its knees (gain
-    4.0-4.6) and scored 0.19 against its clean result, PSB 201 resampled fell
-    from 5 parts to 2 (0.38), and PSB 1 as a cloud 0.24 against the humans
-    (mesh 0.095). The merges of clean results gain 0.74-0.85. 3 was measured
-    against 1.5, 2.2 and 4.5 (``docs/EXPERIMENTS.md``). The gain alone is no
+    more is a joint and stays cut, whatever the tests above say: a union of
+    many parts bends all along. Without this bound PSB 1 with 0.5% noise
+    merged its torso, arms and head (unions at ``kappa_1`` 0.001-0.003
+    ``lambda_max``, gains 280-1200) and scored 0.19 against its clean result,
+    PSB 201 resampled fell from 5 parts to 2 (0.38), and PSB 1 as a cloud
+    scored 0.24 against the humans (mesh 0.095). The merges of clean results
+    gain 0.74-0.85, those of a test capsule's halves up to 5.3, so a lower
+    bound (3 was tried) keeps halved capsules. The gain alone is no
     merge test: the pairs of a good split into many parts can each gain
     little. The reduced matrices of a union are the sums of
     its parts' (:func:`part_forms`), so ``kappa_1`` and the gain are K x K

@@ -26,6 +26,7 @@ from . import __version__
 from .articulation import articulation, weighted_rigidity
 from .boundary import kernels_and_supports, optimize_boundaries
 from .clustering import cluster, merge_small_parts
+from .creases import cloud_normals, snap_to_creases, vertex_normals
 from .energy import arap_hessian, arap_operators
 from .errors import InputError, check_int
 from .hierarchy import hierarchical_refinement, refine_part, relabel_leaves
@@ -34,7 +35,7 @@ from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
 from .rigid_fit import fit_data, fit_parts, local_errors
-from .shape import as_shape, prepare
+from .shape import as_shape, mesh_edges, prepare
 from .skeleton import Skeleton, skeleton
 from .weights import association_weights
 
@@ -68,6 +69,23 @@ def _lengths(points: np.ndarray, W: sp.spmatrix) -> sp.csr_matrix:
     c = sp.coo_matrix(W)
     d = np.linalg.norm(points[c.row] - points[c.col], axis=1)
     return sp.csr_matrix((np.maximum(d, 1e-300), (c.row, c.col)), shape=W.shape)
+
+
+def _crease_graph(input_points, input_faces, points, faces, vertex_map, W) -> tuple[np.ndarray, np.ndarray]:
+    """Edges ``(E, 2)`` and unit normals ``(n, 3)`` of the analysis `points` for
+    :func:`modalparts.creases.snap_to_creases`: a mesh's edges (for a
+    subsample, its cells' adjacencies, `faces`) and its vertex normals
+    averaged over each analysis point's input vertices (`vertex_map`); a
+    cloud's neighbourhood graph `W` and normals estimated on it."""
+    n = len(points)
+    if input_faces is not None and faces is not None:
+        vn = vertex_normals(np.asarray(input_points, np.float64), np.asarray(input_faces, np.int64))
+        agg = np.stack([np.bincount(vertex_map, weights=vn[:, c], minlength=n) for c in range(3)], axis=1)
+        norm = np.linalg.norm(agg, axis=1, keepdims=True)
+        return mesh_edges(faces), np.divide(agg, norm, out=np.zeros_like(agg), where=norm > 0)
+    g = sp.triu(sp.coo_matrix(W), k=1).tocoo()
+    edges = np.unique(np.column_stack([g.row, g.col]).astype(np.int64), axis=0)
+    return edges, cloud_normals(points, edges)
 
 
 def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarray, input_points: np.ndarray,
@@ -138,6 +156,7 @@ def decompose(
     backend: str = "auto",
     refine: bool = True,
     hierarchy: bool = False,
+    creases: bool = False,
     cluster_modes: int | None = 20,
     stiffness=None,
     rigging: bool = True,
@@ -175,6 +194,13 @@ def decompose(
         (:func:`modalparts.hierarchy.hierarchical_refinement`). Opt-in: its
         decisions at weak joints flip under perturbations that the default
         absorbs (PSB 201 resampled: 5 parts -> 2; noise on PSB 1: 8 -> 5).
+    creases : bool, default=False
+        After Section 6 (with `refine`), move every boundary between two
+        parts onto the cheapest cut, across concave creases, within a band
+        around it (:func:`modalparts.creases.snap_to_creases`; not in the
+        paper). PSB dev 1 - Rand: 0.160 -> 0.121 (0.144 -> 0.099 with
+        `hierarchy`). Opt-in: strong noise moves the cuts elsewhere (see
+        :mod:`modalparts.creases`).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
@@ -228,7 +254,8 @@ def decompose(
     try:
         params = {"n_modes": int(modes.n_modes), "n_parts": n_parts, "max_parts": max_parts,
                   "neighborhood": neighborhood_kind, "radius": radius, "k": k, "max_points": max_points,
-                  "backend": modes.backend, "refine": refine, "hierarchy": hierarchy, "cluster_modes": cluster_modes,
+                  "backend": modes.backend, "refine": refine, "hierarchy": hierarchy, "creases": creases,
+                  "cluster_modes": cluster_modes,
                   "stiffness": stiffness is not None, "rigging": rigging, "seed": seed, "version": __version__}
         return _after_modes(shape, prep, W, ops, modes, params, timings, t_start)
     finally:
@@ -271,7 +298,7 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         log.info("boundary: %d patch groups, %d points moved, %.2f s", len(groups), changed, timings["boundary"])
     # parts of a seed alone, or emptied by a re-clustering, join their neighbours
     point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
-    tree = None
+    nodes = None  # the hierarchy's tree
     if hierarchy and refine:
         t = time.perf_counter()
         if forms is not None:
@@ -288,10 +315,21 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
                                                      cluster_modes=nc, forms=forms, data=data)
             point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
             relabel_leaves(nodes, forms_labels, point_labels)
-        tree = [n.as_dict() for n in nodes]
         timings["hierarchy"] = time.perf_counter() - t
         log.info("hierarchy: %d parts, %d nodes, %.2f s", int(point_labels.max()) + 1, len(nodes),
                  timings["hierarchy"])
+    if params.get("creases") and refine and point_labels.max() > 0:
+        t = time.perf_counter()
+        before = point_labels
+        point_labels = snap_to_creases(prep.points, point_labels, *_crease_graph(
+            shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W))
+        point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
+        if nodes is not None:
+            relabel_leaves(nodes, before, point_labels)
+        timings["creases"] = time.perf_counter() - t
+        log.info("creases: %d points moved, %.2f s", int(np.count_nonzero(before != point_labels)),
+                 timings["creases"])
+    tree = None if nodes is None else [n.as_dict() for n in nodes]
     skin = skel = None
     if rigging:
         t = time.perf_counter()
@@ -352,6 +390,13 @@ def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max
     k = int(sub.max()) + 1
     new_ids = [part] + list(range(n_old, n_old + k - 1))
     labels[region] = np.asarray(new_ids)[sub[region]]
+    if state.get("creases") and k > 1:
+        # the new boundaries, like the saved ones, onto the creases nearby
+        graph = _crease_graph(state["input_points"], state["input_faces"], points, state.get("faces"),
+                              state["vertex_map"], W)
+        moved = snap_to_creases(points, labels, *graph, only=new_ids)
+        if all((moved == p).any() for p in new_ids):
+            labels = moved
     return labels, {"part": int(part), "new_parts": new_ids, "kappa1": kappa1}
 
 

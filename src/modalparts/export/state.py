@@ -28,6 +28,8 @@ def save_state(path, dec) -> None:
             "point_labels": dec.point_labels,
             "cluster_modes": dec.parameters.get("cluster_modes", 20),
             "subsampled": dec.prepared.subsampled,
+            "faces": dec.prepared.faces,
+            "creases": bool(dec.parameters.get("creases", False) and dec.parameters.get("refine", False)),
         },
     )
 
@@ -51,6 +53,8 @@ def write_state(path, state: dict) -> None:
         point_labels=state["point_labels"],
         cluster_modes=np.int64(state["cluster_modes"]),
         subsampled=np.bool_(state.get("subsampled", False)),
+        faces=np.zeros((0, 3), np.int64) if state.get("faces") is None else state["faces"],
+        creases=np.bool_(state.get("creases", False)),
     )
 
 
@@ -64,6 +68,9 @@ def load_state(path) -> dict:
     s["W"] = sp.csr_matrix((s.pop("w_data"), s.pop("w_indices"), s.pop("w_indptr")), shape=(n, n))
     s["vectors"] = s["vectors"].astype(np.float64)
     s["subsampled"] = bool(s.get("subsampled", False))
-    if len(s["input_faces"]) == 0:
-        s["input_faces"] = None
+    s["creases"] = bool(s.get("creases", False))  # older files: no crease snapping on refine
+    for key in ("input_faces", "faces"):
+        if key in s and len(s[key]) == 0:
+            s[key] = None
+    s.setdefault("faces", None)
     return s

@@ -1,0 +1,194 @@
+"""Part boundaries moved onto concave creases (not in the paper).
+
+Modal analysis says *which* parts move rigidly, but the band where a joint
+bends is wide: a limb's field bends over the whole of its root, and Sec. 6.2
+puts the cut wherever the two parts' rigid fits cross inside that band,
+often a little out along the limb. People, and the benchmarks that record
+their segmentations, cut at the concave crease where the limb meets the body
+(the minima rule). So, for every pair of adjacent parts, the points within a
+band around their boundary are re-cut by a minimum cut of the mesh graph
+whose edge capacities are small across concave edges and short edges (Katz
+and Tal's fuzzy-region cut, 2003); the points outside the band keep their
+parts. The band is a fraction of the smaller part's extent, so a cut moves
+along a joint's bending zone but never through a part.
+
+Opt-in (``decompose(creases=True)``, ``--creases``): on PSB it takes the
+mean 1 - Rand index from 0.160 to 0.121 (0.144 to 0.099 with the
+hierarchy), but under noise of 1% of the diagonal along the normals the
+creases drown, the cut lands elsewhere in the band, and the results drift
+from the clean ones by 0.10-0.19 (PSB 1, 201) against 0.02-0.03 without
+(``benchmarks/robustness.py --creases``). Where a part's boundary is no
+joint (too few parts), its band can hold two creases (a thigh's knee and
+hip) and the choice between them is fragile.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from .clustering import label_pairs
+
+__all__ = ["vertex_normals", "cloud_normals", "edge_capacities", "snap_to_creases"]
+
+log = logging.getLogger(__name__)
+
+
+def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals ``(n, 3)`` (zero for a vertex in no face)."""
+    fn = np.cross(points[faces[:, 1]] - points[faces[:, 0]], points[faces[:, 2]] - points[faces[:, 0]])
+    vn = np.zeros_like(points, dtype=np.float64)
+    for k in range(3):
+        np.add.at(vn, faces[:, k], fn)
+    norm = np.linalg.norm(vn, axis=1, keepdims=True)
+    return np.divide(vn, norm, out=np.zeros_like(vn), where=norm > 0)
+
+
+def edge_capacities(points: np.ndarray, normals: np.ndarray, edges: np.ndarray, *, convex: float = 0.1) -> np.ndarray:
+    """Cut costs of the mesh edges, ``(E,)``: the edge length over ``1 + d / mean(d)``
+    with ``d = eta (1 - n_i . n_j)`` the angular distance of the normals at its
+    ends, ``eta`` 1 across a concave edge and `convex` across a convex one
+    (Katz and Tal 2003): cutting across a concave crease is cheap, across a
+    convex ridge nearly as dear as across a flat stretch."""
+    a, b = edges[:, 0], edges[:, 1]
+    d = points[b] - points[a]
+    length = np.linalg.norm(d, axis=1)
+    concave = np.einsum("ij,ij->i", normals[b] - normals[a], d) < 0
+    ang = np.where(concave, 1.0, convex) * (1.0 - np.einsum("ij,ij->i", normals[a], normals[b]))
+    mean = ang.mean() if len(ang) and ang.mean() > 0 else 1.0
+    return length / (1.0 + ang / mean)
+
+
+def _distance_to(graph: sp.csr_matrix, inside: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Geodesic distance along `graph` from every point of `inside` to the nearest
+    point of `target` through `inside` (inf elsewhere)."""
+    keep = inside | target
+    idx = np.flatnonzero(keep)
+    g = graph[idx][:, idx]
+    src = np.flatnonzero(target[idx])
+    out = np.full(len(inside), np.inf)
+    if not len(src):
+        return out
+    d = csgraph.dijkstra(g, directed=False, indices=src, min_only=True)
+    out[idx] = d
+    out[~inside] = np.inf
+    return out
+
+
+def _min_cut(n_band: int, rows: np.ndarray, cols: np.ndarray, cap: np.ndarray) -> np.ndarray:
+    """Source side of the minimum cut of a graph on ``n_band + 2`` nodes
+    (source ``n_band``, sink ``n_band + 1``), undirected edges ``rows - cols``
+    with float capacities `cap`: ``(n_band,) bool``."""
+    n = n_band + 2
+    scale = 1e5 / max(float(cap.max()), 1e-300)
+    c = np.maximum(np.rint(cap * scale), 1).astype(np.int64)
+    C = sp.coo_matrix((np.r_[c, c], (np.r_[rows, cols], np.r_[cols, rows])), shape=(n, n)).tocsr()
+    C.sum_duplicates()
+    C.data = np.minimum(C.data, 2**30).astype(np.int32)
+    flow = csgraph.maximum_flow(C, n_band, n_band + 1, method="dinic").flow
+    residual = (C - flow).tocsr()
+    residual.data[residual.data < 0] = 0
+    residual.eliminate_zeros()
+    reach = csgraph.breadth_first_order(residual, n_band, directed=True, return_predecessors=False)
+    side = np.zeros(n, bool)
+    side[reach] = True
+    return side[:n_band]
+
+
+def cloud_normals(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Unit normals ``(n, 3)`` of a point cloud from its neighbourhood graph `edges`
+    ``(E, 2)``: the direction of least variance of each point's neighbours
+    (PCA), oriented consistently along a minimum spanning tree of the graph
+    weighted by ``1 - |n_i . n_j|`` (Hoppe et al. 1992), then outwards (the
+    orientation with the larger mean ``(p - centroid) . n``)."""
+    n = len(points)
+    a, b = np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]]
+    d = points[b] - points[a]
+    outer = d[:, :, None] * d[:, None, :]
+    cov = np.stack([np.bincount(a, weights=outer[:, r, c], minlength=n) for r in range(3) for c in range(3)], axis=1)
+    _, vec = np.linalg.eigh(cov.reshape(n, 3, 3) + 1e-12 * np.eye(3))
+    nrm = vec[:, :, 0]
+    e0, e1 = edges[:, 0], edges[:, 1]
+    dot = np.einsum("ij,ij->i", nrm[e0], nrm[e1])
+    g = sp.coo_matrix((1.0 - np.abs(dot) + 1e-9, (e0, e1)), shape=(n, n)).tocsr()
+    tree = sp.coo_matrix(csgraph.minimum_spanning_tree(g))
+    # a flip across every tree edge whose normals disagree: the parity of the
+    # flips on the path from the root of each component, as a path length
+    flip = np.einsum("ij,ij->i", nrm[tree.row], nrm[tree.col]) < 0
+    big = 4.0 * n
+    t = sp.coo_matrix((np.where(flip, big + 1.0, 1.0), (tree.row, tree.col)), shape=(n, n)).tocsr()
+    _, comp = csgraph.connected_components(t, directed=False)
+    roots = np.unique(comp, return_index=True)[1]
+    dist = csgraph.dijkstra(t, directed=False, indices=roots, min_only=True)
+    parity = np.floor(dist / big + 1e-9).astype(np.int64) % 2
+    nrm = np.where(parity[:, None] == 1, -nrm, nrm)
+    sign = np.bincount(comp, weights=np.einsum("ij,ij->i", points - points.mean(axis=0), nrm))
+    return nrm * np.where(sign[comp] < 0, -1.0, 1.0)[:, None]
+
+
+def snap_to_creases(points: np.ndarray, labels: np.ndarray, edges: np.ndarray, normals: np.ndarray, *,
+                    band: float = 0.25, convex: float = 0.1, tie: float = 0.02, only=None) -> np.ndarray:
+    """Re-cut the boundary of every pair of adjacent parts at the cheapest
+    cut within a band around it (:func:`edge_capacities`).
+
+    For parts i and j, the band holds the points of i within ``band * r`` of
+    j and those of j within ``band * r`` of i (geodesic, along `edges`), ``r``
+    the smaller of the two parts' extents from their common boundary (the
+    largest such distance inside each part). The points of i and j outside
+    the band are tied to their parts; the band's points take the side of the
+    minimum cut between them. Pairs go in the order of their labels; labels
+    (per point, ``-1`` ignored) keep their ids. With `only` (label ids),
+    just the pairs with a part among them.
+
+    Each edge's cost grows by up to `tie` (as the square of its distance from
+    the old boundary over ``r``) so that equal cuts (a tube of constant
+    radius) keep the old place rather than the band's edge.
+
+    Measured on the 9 PSB models (``benchmarks/psb.py --hierarchy
+    --creases``, mean 1 - RI; docs/EXPERIMENTS.md): `band` 0.25 gives 0.099
+    against 0.130, 0.108, 0.102, 0.106 and 0.112 with 0.15, 0.2, 0.3, 0.35
+    and 0.5; `convex` 0.05-0.3 made no difference; a `tie` of 0.25, 0.5 and 1
+    gave 0.103, 0.110 and 0.115 (the creases people cut at are often far
+    from where Sec. 6 put the boundary); smoothing the normals over 1-4% of
+    the diagonal first gave 0.101-0.140.
+    """
+    labels = np.asarray(labels, np.int64).copy()
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    n = len(points)
+    if not len(edges) or labels.max() < 1:
+        return labels
+    cap = edge_capacities(points, normals, edges, convex=convex)
+    length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    graph = sp.coo_matrix((np.maximum(length, 1e-300), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    graph = (graph + graph.T).tocsr()
+    a, b = edges[:, 0], edges[:, 1]
+    pairs = label_pairs(labels, a, b)
+    if only is not None:
+        pairs = pairs[np.isin(pairs, np.asarray(list(only))).any(axis=1)]
+    for i, j in pairs.tolist():
+        in_i, in_j = labels == i, labels == j
+        d_i = _distance_to(graph, in_i, in_j)  # points of i: distance to j
+        d_j = _distance_to(graph, in_j, in_i)
+        fi, fj = d_i[np.isfinite(d_i)], d_j[np.isfinite(d_j)]
+        if not len(fi) or not len(fj):
+            continue
+        r = band * min(fi.max(), fj.max())
+        inband = (d_i <= r) | (d_j <= r)
+        bidx = np.flatnonzero(inband)
+        if len(bidx) < 3:
+            continue
+        node = np.full(n, -1, np.int64)
+        node[in_i & ~inband] = len(bidx)  # the source: i outside the band
+        node[in_j & ~inband] = len(bidx) + 1  # the sink: j outside the band
+        node[bidx] = np.arange(len(bidx))
+        na, nb = node[a], node[b]
+        use = (na >= 0) & (nb >= 0) & (na != nb) & (inband[a] | inband[b])
+        # ties (a uniform tube) go to the old place: costs grow slightly away from it
+        off = 0.5 * (np.minimum(d_i, d_j)[a[use]] + np.minimum(d_i, d_j)[b[use]])
+        w = cap[use] * (1.0 + tie * np.minimum(off / max(r, 1e-300), 1.0) ** 2)
+        side = _min_cut(len(bidx), na[use], nb[use], w)
+        labels[bidx] = np.where(side, i, j)
+    return labels

@@ -1,0 +1,107 @@
+"""Boundaries moved onto concave creases (modalparts.creases)."""
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from modalparts import Shape, decompose
+from modalparts.creases import cloud_normals, edge_capacities, snap_to_creases, vertex_normals
+from modalparts.metrics import rand_distance
+from modalparts.shape import mesh_edges
+
+from shapes import capsule_chain
+
+
+def _boundary_x(points, faces, labels):
+    e = mesh_edges(faces)
+    cut = e[labels[e[:, 0]] != labels[e[:, 1]]]
+    return points[cut.ravel(), 0]
+
+
+def _tube(neck):
+    p, f, _ = capsule_chain(2, bend=0.0, neck=neck)
+    return p, f
+
+
+def test_a_concave_edge_costs_less_than_a_convex_or_flat_one():
+    # three edges of length 1: flat, convex (normals spread apart), concave (normals meet)
+    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [0, 2, 0], [1, 2, 0]], float)
+    t = np.deg2rad(30)
+    normals = np.array([[0, 0, 1], [0, 0, 1],
+                        [-np.sin(t), 0, np.cos(t)], [np.sin(t), 0, np.cos(t)],
+                        [np.sin(t), 0, np.cos(t)], [-np.sin(t), 0, np.cos(t)]])
+    flat, convex, concave = edge_capacities(points, normals, np.array([[0, 1], [2, 3], [4, 5]]))
+    assert concave < 0.6 * flat
+    assert concave < convex < flat
+
+
+def test_a_boundary_moves_onto_the_neck_of_a_tube():
+    p, f = _tube(neck=0.5)  # the joint (the narrowest ring) at x = 1
+    labels = (p[:, 0] > 1.2).astype(np.int64)  # cut 0.2 beyond it
+    snapped = snap_to_creases(p, labels, mesh_edges(f), vertex_normals(p, f))
+    before, after = _boundary_x(p, f, labels), _boundary_x(p, f, snapped)
+    assert abs(before.mean() - 1.2) < 0.05
+    assert abs(after.mean() - 1.0) < 0.05
+    # the points far from the boundary keep their parts
+    far = np.abs(p[:, 0] - 1.1) > 0.45
+    assert np.array_equal(snapped[far], labels[far])
+
+
+def test_without_a_crease_the_cut_stays_short_and_in_place():
+    p, f = _tube(neck=1.0)  # a straight tube of constant radius
+    labels = (p[:, 0] > 1.0).astype(np.int64)
+    snapped = snap_to_creases(p, labels, mesh_edges(f), vertex_normals(p, f))
+    x = _boundary_x(p, f, snapped)
+    assert x.std() < 0.03  # a ring around the tube, not a slanted or wandering cut
+    assert abs(x.mean() - 1.0) < 0.3
+
+
+def test_only_restricts_the_pairs_that_move():
+    p, f = _tube(neck=0.5)
+    labels = (p[:, 0] > 1.2).astype(np.int64)
+    kept = snap_to_creases(p, labels, mesh_edges(f), vertex_normals(p, f), only=[5])
+    assert np.array_equal(kept, labels)
+
+
+def _knn_edges(points, k=8):
+    _, nb = cKDTree(points).query(points, k + 1)
+    e = np.sort(np.column_stack([np.repeat(np.arange(len(points)), k), nb[:, 1:].ravel()]), axis=1)
+    return np.unique(e, axis=0)
+
+
+def test_cloud_normals_point_outwards():
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    rng = np.random.default_rng(0)
+    pts = np.asarray(sphere.vertices) * (1 + 0.002 * rng.standard_normal((len(sphere.vertices), 1)))
+    n = cloud_normals(pts, _knn_edges(pts))
+    assert (np.einsum("ij,ij->i", n, pts / np.linalg.norm(pts, axis=1, keepdims=True)) > 0.9).all()
+
+
+def test_a_cloud_boundary_moves_onto_the_neck_too():
+    p, _ = _tube(neck=0.5)
+    e = _knn_edges(p)
+    labels = (p[:, 0] > 1.2).astype(np.int64)
+    snapped = snap_to_creases(p, labels, e, cloud_normals(p, e))
+    cut = e[snapped[e[:, 0]] != snapped[e[:, 1]]]
+    assert abs(p[cut.ravel(), 0].mean() - 1.0) < 0.07
+
+
+def test_decompose_snaps_with_creases_and_not_by_default():
+    p, f, truth = capsule_chain(3)
+    on = decompose(Shape(p, f), n_parts=3, rigging=False, creases=True)
+    off = decompose(Shape(p, f), n_parts=3, rigging=False)
+    assert on.parameters["creases"] and not off.parameters["creases"]
+    assert "creases" in on.timings and "creases" not in off.timings
+    assert rand_distance(on.labels, truth) <= rand_distance(off.labels, truth) + 0.005
+    assert rand_distance(on.labels, truth) < 0.03
+    # a point cloud takes the same path through estimated normals
+    cloud = decompose(Shape(p), n_parts=3, rigging=False, creases=True)
+    assert "creases" in cloud.timings and rand_distance(cloud.labels, truth) < 0.05
+
+
+def test_creases_keep_every_part_and_are_deterministic():
+    p, f, _ = capsule_chain(4, bend=50.0)
+    a = decompose(Shape(p, f), n_parts=4, rigging=False, creases=True)
+    b = decompose(Shape(p, f), n_parts=4, rigging=False, creases=True)
+    assert np.array_equal(a.labels, b.labels)
+    assert a.n_parts == 4 and np.bincount(a.labels).min() > 50
