@@ -193,7 +193,8 @@ def decompose(
         parts whose union would stop the refinement are merged
         (:func:`modalparts.hierarchy.hierarchical_refinement`). Opt-in: its
         decisions at weak joints flip under perturbations that the default
-        absorbs (PSB 201 resampled: 5 parts -> 2; noise on PSB 1: 8 -> 5).
+        absorbs (PSB 1 with noise of 1% of the diagonal: 0.12 from its clean
+        result, the thighs merged with the torso).
     creases : bool, default=False
         After Section 6 (with `refine`), move every boundary between two
         parts onto the cheapest cut, across concave creases, within a band
