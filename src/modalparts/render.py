@@ -141,7 +141,9 @@ def _boundary_row(fig, gs, dec, frame):
     col[k] = c0[sup.kernel[k]]
     draw_shape(ax, prep.points, prep.faces, col, frame, title="kernels (colour), support overlaps (grey), Fig. 5")
     ax = fig.add_subplot(gs[2, 2])
-    what = "\nthen the hierarchy (Sec. 6.3)" if dec.hierarchy else ""
+    steps = (["the hierarchy (Sec. 6.3)"] if dec.hierarchy else []) + \
+        (["creases"] if "creases" in dec.timings else [])
+    what = f"\nthen {' and '.join(steps)}" if steps else ""
     draw_shape(ax, prep.points, prep.faces, c0[dec.point_labels], frame,
                title=f"after boundary optimization: {len(dec.boundary['groups'])} groups{what}")
 
