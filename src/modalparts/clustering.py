@@ -292,7 +292,7 @@ def _new_seed(cand, rigidity, lengths, allowed, *, rule="deepest"):
 
 
 def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule, quantile, backward,
-           counted):
+           counted, restarts=True):
     """Greedy seeding over the part counts ``len(seeds) .. top``: a list of
     ``(count, labels, seeds, errors)``; with `backward`, improved by
     :func:`_merge_sweep`."""
@@ -301,7 +301,7 @@ def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iteration
     greedy = seeds.copy()  # the seeds as chosen (Lloyd moves its own copies)
     while True:
         labels, seeds, err = lloyd(data, labels, seeds, sub, iterations=iterations, allowed=allowed_mask)
-        if len(seeds) > n_min:
+        if restarts and len(seeds) > n_min:
             # Lloyd stops in local minima: also start from the parts grown by
             # the greedy seeds' own motions, and keep the lower total error
             start = seed_growth(data, greedy, sub, allowed=allowed_mask)
@@ -383,6 +383,7 @@ def cluster(
     coarse: int | None = 4000,
     error_quantile: float = 0.99,
     counted: np.ndarray | None = None,
+    restarts: bool = True,
 ) -> Clustering:
     """Greedy seeding, region growing and Lloyd iterations (Sec. 5.2).
 
@@ -431,6 +432,10 @@ def cluster(
         The points whose errors make the curve of Fig. 4 and decide, in the
         backward pass, which merge is kept (default: every allowed point);
         the clustering itself still covers every point.
+    restarts : bool, default=True
+        At every count, also relax the parts grown from the greedy seeds'
+        own motions and keep the better (Lloyd stops in local minima);
+        ``False`` halves the cost.
 
     Returns
     -------
@@ -446,7 +451,8 @@ def cluster(
         graph, lengths = sp.csr_matrix(graph), sp.csr_matrix(lengths)
         c = cluster(data.take(idx), rigidity[idx], graph[idx][:, idx], lengths[idx][:, idx], n_parts=n_parts,
                     max_parts=max_parts, iterations=iterations, seed_rule=seed_rule, coarse=coarse,
-                    error_quantile=error_quantile, counted=None if counted is None else counted[idx])
+                    error_quantile=error_quantile, counted=None if counted is None else counted[idx],
+                    restarts=restarts)
 
         def lift(x, fill):
             out = np.full(n, fill, dtype=x.dtype)
@@ -500,10 +506,10 @@ def cluster(
         cseeds = cell[seeds]
         csub = counted[sample] if counted[sample].any() else np.ones(m, bool)
         results = _sweep(cdata, rigidity[sample], cg, cl, np.ones(m, bool), cseeds, n_min, top, iterations, seed_rule,
-                         error_quantile, n_parts is None, csub)
+                         error_quantile, n_parts is None, csub, restarts)
     else:
         results = _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule,
-                         error_quantile, n_parts is None, counted)
+                         error_quantile, n_parts is None, counted, restarts)
         sample = None
     counts = np.array([r[0] for r in results])
     curve = csub if sample is not None else counted

@@ -71,6 +71,8 @@ def refine_part(
     forms: tuple[np.ndarray, np.ndarray] | None = None,
     rigid_share: float = 0.02,
     max_participation: float | None = None,
+    iterations: int = 8,
+    restarts: bool = True,
 ):
     """Split one region with its own fields. Returns ``(labels, kappa1)``:
     labels 0..k-1 on the region and -1 elsewhere; ``kappa1`` the smallest
@@ -89,7 +91,8 @@ def refine_part(
     with `max_participation`, a region whose softest field deforms more than
     that share of its points (:func:`modalparts.articulation.participation`:
     it bends the region all along, there is no joint to cut). `forms`: the
-    region's ``(U^T H_I U, U^T S_I U)`` if known (:func:`part_forms`)."""
+    region's ``(U^T H_I U, U^T S_I U)`` if known (:func:`part_forms`).
+    `iterations` and `restarts` go to :func:`modalparts.clustering.cluster`."""
     if forms is None:
         A, S = part_forms(ops, U, np.where(region, 0, -1), 1)
         forms = (A[0], S[0])
@@ -103,7 +106,8 @@ def refine_part(
         return np.where(region, 0, -1), kappa1
     data = fit_data(points, lf.fields, lf.articulation)
     rig = lf.rigidity @ lf.articulation
-    cl = cluster(data, rig, graph, lengths, n_parts=n_parts, max_parts=max_parts, allowed=region)
+    cl = cluster(data, rig, graph, lengths, n_parts=n_parts, max_parts=max_parts, allowed=region,
+                 iterations=iterations, restarts=restarts)
     return cl.labels, kappa1
 
 
@@ -183,6 +187,13 @@ def hierarchical_refinement(
     `forms` are the input parts' reduced matrices (:func:`part_forms`), if
     known; each split forms its children's in one pass over its points.
 
+    A part's clustering runs 4 Lloyd iterations per count and one start
+    (the top level: 8 and two, :func:`modalparts.clustering.cluster`); the
+    merge and the second boundary pass settle what they leave. Measured:
+    boundary optimization plus hierarchy from 5 initial parts 3.0 -> 2.0 s
+    on the horse, 1.5 -> 1.0 s on PSB 1; PSB 0.1437 -> 0.1434; 5 against 12
+    initial parts 0.026 / 0.027 -> 0.027 / 0.030.
+
     Returns ``(labels, nodes, forms)``: the final labels ``0..L-1``, the tree
     (roots are the input parts, depth 0; a leaf's ``part`` is its final
     label, shared by merged leaves; -1 for inner nodes) and the final parts'
@@ -202,7 +213,7 @@ def hierarchical_refinement(
         top = int(np.clip(node.size // (2 * min_points), 2, max_parts))
         sub, kappa1 = refine_part(ops, points, U, region, graph, lengths, max_parts=top,
                                   cluster_modes=cluster_modes, stop=lambda_max, forms=(Ar, Sr),
-                                  max_participation=max_participation)
+                                  max_participation=max_participation, iterations=4, restarts=False)
         node.kappa1 = kappa1
         k = int(sub.max()) + 1 if (sub >= 0).any() else 0
         sizes = np.bincount(sub[sub >= 0], minlength=k)
