@@ -7,8 +7,8 @@ Runs, each in its own process, and collects their Markdown (pictures go to docs/
   then the same with each model's vertices as a point cloud, then with the hierarchy (``--hierarchy``),
   with the boundaries on creases (``--creases``) and with both;
 - ``counts.py``: the automatic part count on synthetic shapes of known count;
-- ``robustness.py``: the perturbations of the paper's Fig. 7 and more, against the clean result, by default
-  and with ``--hierarchy --creases``;
+- ``robustness.py``: the perturbations of the paper's Fig. 7 and more, against the clean result, by default,
+  with ``--hierarchy`` and with ``--hierarchy --creases``;
 - ``count_independence.py``: final decompositions from 5 and 12 initial parts;
 - ``poses.py``: the horse's 10 poses against each other, without and with the hierarchy;
 - ``rigs.py``: our rig against the artist rigs (cow, cheburashka);
@@ -70,7 +70,8 @@ def main(argv=None) -> int:
     data = str(args.data)
     # section files beside RESULTS.md, so the pictures they link are relative to docs/
     md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_hierarchy", "psb_creases",
-                                                   "psb_hierarchy_creases", "robustness", "robustness_options",
+                                                   "psb_hierarchy_creases", "robustness", "robustness_hierarchy",
+                                                   "robustness_options",
                                                    "count", "rigs", "counts")}
     jobs = [
         ("psb", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb"), "--markdown", str(md["psb"])]),
@@ -85,6 +86,9 @@ def main(argv=None) -> int:
         ("counts", ["benchmarks/counts.py", "--markdown", str(md["counts"])]),
         ("robustness", ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / "robustness"),
                         "--markdown", str(md["robustness"])]),
+        ("robustness_hierarchy", ["benchmarks/robustness.py", "--data", data, "--out",
+                                  str(OUT / "robustness_hierarchy"), "--hierarchy", "--markdown",
+                                  str(md["robustness_hierarchy"])]),
         ("robustness_options", ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / "robustness_options"),
                                 "--hierarchy", "--creases", "--markdown", str(md["robustness_options"])]),
         ("count", ["benchmarks/count_independence.py", "--data", data, "--markdown", str(md["count"])]),
