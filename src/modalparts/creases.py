@@ -13,7 +13,7 @@ parts. The band is a fraction of the smaller part's extent, so a cut moves
 along a joint's bending zone but never through a part.
 
 Opt-in (``decompose(creases=True)``, ``--creases``): on PSB it takes the
-mean 1 - Rand index from 0.160 to 0.121 (0.144 to 0.099 with the
+mean 1 - Rand index from 0.160 to 0.121 (0.143 to 0.099 with the
 hierarchy), but under noise of 1% of the diagonal along the normals the
 creases drown, the cut lands elsewhere in the band, and the results drift
 from the clean ones by 0.10-0.19 (PSB 1, 201) against 0.02-0.03 without

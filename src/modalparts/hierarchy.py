@@ -175,7 +175,8 @@ def hierarchical_refinement(
     split (with 6 the cow's first split was front against back). Measured on
     the 9 PSB models (``benchmarks/psb.py``, mean 1 - RI; docs/EXPERIMENTS.md
     has the rules tried on the way): the paper's stop 0.173, these tests
-    0.147, the automatic count without the hierarchy 0.160.
+    0.147, with the merge bound below 0.143, the automatic count without the
+    hierarchy 0.160.
 
     With `merge`, adjacent leaves whose union would itself be a leaf and
     whose cut stiffens them by less than `merge_gain`

@@ -199,7 +199,7 @@ def decompose(
         After Section 6 (with `refine`), move every boundary between two
         parts onto the cheapest cut, across concave creases, within a band
         around it (:func:`modalparts.creases.snap_to_creases`; not in the
-        paper). PSB dev 1 - Rand: 0.160 -> 0.121 (0.144 -> 0.099 with
+        paper). PSB dev 1 - Rand: 0.160 -> 0.121 (0.143 -> 0.099 with
         `hierarchy`). Opt-in: strong noise moves the cuts elsewhere (see
         :mod:`modalparts.creases`).
     stiffness : (N,) float or None, default=None
