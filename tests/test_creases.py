@@ -105,3 +105,11 @@ def test_creases_keep_every_part_and_are_deterministic():
     b = decompose(Shape(p, f), n_parts=4, rigging=False, creases=True)
     assert np.array_equal(a.labels, b.labels)
     assert a.n_parts == 4 and np.bincount(a.labels).min() > 50
+
+
+def test_a_subsampled_mesh_cuts_on_its_cells_with_the_input_normals():
+    p, f, truth = capsule_chain(3)
+    dec = decompose(Shape(p, f), n_parts=3, rigging=False, creases=True, max_points=600)
+    assert dec.prepared.subsampled and "creases" in dec.timings
+    # 0.019 measured; 0.032 without creases, 0.047 with the normals turned inside out
+    assert rand_distance(dec.labels, truth) < 0.027
