@@ -5,9 +5,9 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from modalparts import Shape, decompose
-from modalparts.creases import cloud_normals, edge_capacities, snap_to_creases, vertex_normals
+from modalparts.creases import cloud_normals, edge_capacities, snap_to_creases
 from modalparts.metrics import rand_distance
-from modalparts.shape import mesh_edges
+from modalparts.shape import mesh_edges, vertex_normals
 
 from shapes import capsule_chain
 

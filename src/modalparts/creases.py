@@ -32,19 +32,9 @@ from scipy.sparse import csgraph
 
 from .clustering import label_pairs
 
-__all__ = ["vertex_normals", "cloud_normals", "edge_capacities", "snap_to_creases"]
+__all__ = ["cloud_normals", "edge_capacities", "snap_to_creases"]
 
 log = logging.getLogger(__name__)
-
-
-def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals ``(n, 3)`` (zero for a vertex in no face)."""
-    fn = np.cross(points[faces[:, 1]] - points[faces[:, 0]], points[faces[:, 2]] - points[faces[:, 0]])
-    vn = np.zeros_like(points, dtype=np.float64)
-    for k in range(3):
-        np.add.at(vn, faces[:, k], fn)
-    norm = np.linalg.norm(vn, axis=1, keepdims=True)
-    return np.divide(vn, norm, out=np.zeros_like(vn), where=norm > 0)
 
 
 def edge_capacities(points: np.ndarray, normals: np.ndarray, edges: np.ndarray, *, convex: float = 0.1) -> np.ndarray:
@@ -85,8 +75,7 @@ def _min_cut(n_band: int, rows: np.ndarray, cols: np.ndarray, cap: np.ndarray) -
     n = n_band + 2
     scale = 1e5 / max(float(cap.max()), 1e-300)
     c = np.maximum(np.rint(cap * scale), 1).astype(np.int64)
-    C = sp.coo_matrix((np.r_[c, c], (np.r_[rows, cols], np.r_[cols, rows])), shape=(n, n)).tocsr()
-    C.sum_duplicates()
+    C = sp.coo_matrix((np.r_[c, c], (np.r_[rows, cols], np.r_[cols, rows])), shape=(n, n)).tocsr()  # sums duplicates
     C.data = np.minimum(C.data, 2**30).astype(np.int32)
     flow = csgraph.maximum_flow(C, n_band, n_band + 1, method="dinic").flow
     residual = (C - flow).tocsr()
@@ -187,7 +176,8 @@ def snap_to_creases(points: np.ndarray, labels: np.ndarray, edges: np.ndarray, n
         na, nb = node[a], node[b]
         use = (na >= 0) & (nb >= 0) & (na != nb) & (inband[a] | inband[b])
         # ties (a uniform tube) go to the old place: costs grow slightly away from it
-        off = 0.5 * (np.minimum(d_i, d_j)[a[use]] + np.minimum(d_i, d_j)[b[use]])
+        near = np.minimum(d_i, d_j)  # each point's distance from the other part
+        off = 0.5 * (near[a[use]] + near[b[use]])
         w = cap[use] * (1.0 + tie * np.minimum(off / max(r, 1e-300), 1.0) ** 2)
         side = _min_cut(len(bidx), na[use], nb[use], w)
         labels[bidx] = np.where(side, i, j)

@@ -26,7 +26,7 @@ from . import __version__
 from .articulation import articulation, weighted_rigidity
 from .boundary import kernels_and_supports, optimize_boundaries
 from .clustering import cluster, merge_small_parts
-from .creases import cloud_normals, snap_to_creases, vertex_normals
+from .creases import cloud_normals, snap_to_creases
 from .energy import arap_hessian, arap_operators
 from .errors import InputError, check_int
 from .hierarchy import hierarchical_refinement, refine_part, relabel_leaves
@@ -35,7 +35,7 @@ from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
 from .rigid_fit import fit_data, fit_parts, local_errors
-from .shape import as_shape, mesh_edges, prepare
+from .shape import as_shape, mesh_edges, prepare, vertex_normals
 from .skeleton import Skeleton, skeleton
 from .weights import association_weights
 
@@ -79,7 +79,7 @@ def _crease_graph(input_points, input_faces, points, faces, vertex_map, W) -> tu
     cloud's neighbourhood graph `W` and normals estimated on it."""
     n = len(points)
     if input_faces is not None and faces is not None:
-        vn = vertex_normals(np.asarray(input_points, np.float64), np.asarray(input_faces, np.int64))
+        vn = vertex_normals(input_points, input_faces, missing=0.0)  # unused vertices add nothing below
         agg = np.stack([np.bincount(vertex_map, weights=vn[:, c], minlength=n) for c in range(3)], axis=1)
         norm = np.linalg.norm(agg, axis=1, keepdims=True)
         return mesh_edges(faces), np.divide(agg, norm, out=np.zeros_like(agg), where=norm > 0)

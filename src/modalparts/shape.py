@@ -25,6 +25,7 @@ __all__ = [
     "load",
     "as_shape",
     "mesh_edges",
+    "vertex_normals",
     "nearest_seed",
     "spread_sample",
     "prepare",
@@ -222,6 +223,23 @@ def mesh_edges(faces: np.ndarray, *, return_counts: bool = False):
     key, count = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
     edges = np.column_stack([key // n, key % n])
     return (edges, count) if return_counts else edges
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray, *, missing=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """``(N, 3)`` unit normals: the area-weighted sum of the incident faces' normals.
+
+    A vertex that no face uses (or whose faces cancel) gets `missing`.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # |fn| = 2 * area
+    idx = f.ravel()
+    n = np.stack([np.bincount(idx, np.repeat(fn[:, a], 3), len(v)) for a in range(3)], 1)
+    length = np.linalg.norm(n, axis=1)
+    bad = ~(length > 1e-300)
+    n[bad] = missing
+    length[bad] = 1.0
+    return n / length[:, None]
 
 
 def boundary_vertices(faces: np.ndarray, n_points: int) -> np.ndarray:

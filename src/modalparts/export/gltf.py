@@ -23,26 +23,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
+from ..shape import vertex_normals
 from ..skinning import check_weights, joint_tree
 
 __all__ = ["skin_attributes", "vertex_normals", "write_rig_glb"]
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """``(N, 3)`` unit normals: the area-weighted sum of the incident faces' normals.
-
-    A vertex that no face uses (or whose faces cancel) gets ``(0, 0, 1)``.
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # |fn| = 2 * area
-    idx = f.ravel()
-    n = np.stack([np.bincount(idx, np.repeat(fn[:, a], 3), len(v)) for a in range(3)], 1)
-    length = np.linalg.norm(n, axis=1)
-    bad = ~(length > 1e-300)
-    n[bad] = (0.0, 0.0, 1.0)
-    length[bad] = 1.0
-    return n / length[:, None]
 
 
 def skin_attributes(weights: np.ndarray, root: int = 0) -> tuple[np.ndarray, np.ndarray]:
