@@ -5,7 +5,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from modalparts import Shape, decompose
-from modalparts.creases import cloud_normals, edge_capacities, snap_to_creases
+from modalparts.creases import cloud_normals, crease_normals, edge_capacities, snap_to_creases, taubin_smooth
 from modalparts.metrics import rand_distance
 from modalparts.shape import mesh_edges, vertex_normals
 
@@ -63,6 +63,37 @@ def test_only_restricts_the_pairs_that_move():
     assert np.array_equal(kept, labels)
 
 
+def test_taubin_smoothing_removes_noise_and_keeps_the_size():
+    m = trimesh.creation.icosphere(subdivisions=4)
+    p, f = np.asarray(m.vertices), np.asarray(m.faces)
+    noisy = p * (1.0 + np.random.default_rng(0).normal(0.0, 0.03, (len(p), 1)))
+    r = np.linalg.norm(taubin_smooth(noisy, mesh_edges(f), 150), axis=1)
+    assert np.linalg.norm(noisy, axis=1).std() > 0.025 and r.std() < 0.009  # measured 0.0073
+    assert abs(r.mean() - 1.0) < 0.02  # measured 1.011; without the mu steps (Laplacian smoothing) 0.81
+    lap = np.linalg.norm(taubin_smooth(noisy, mesh_edges(f), 150, mu=0.0), axis=1)
+    assert lap.mean() < 0.9
+    assert np.array_equal(taubin_smooth(noisy, mesh_edges(f), 0), noisy)
+
+
+def test_smoothed_normals_find_a_neck_under_noise():
+    p, f = _tube(neck=0.6)  # the neck at x = 1
+    e = mesh_edges(f)
+    labels = (p[:, 0] > 1.2).astype(np.int64)
+    d = np.linalg.norm(np.ptp(p, axis=0))
+
+    def miss(lab):  # how far the cut lies from the neck, and how ragged it is
+        x = _boundary_x(p, f, lab)
+        return abs(x.mean() - 1.0) + x.std()
+
+    raw, smooth = [], []
+    for seed in range(4):  # noise along the normals, 2% of the diagonal
+        q = p + vertex_normals(p, f) * np.random.default_rng(seed).normal(0.0, 0.02 * d, (len(p), 1))
+        raw.append(miss(snap_to_creases(q, labels, e, vertex_normals(q, f))))
+        smooth.append(miss(snap_to_creases(q, labels, e, crease_normals(q, e, f))))
+    # measured: raw 0.29, 0.06, 0.08, 0.03; smoothed 0.02-0.03
+    assert max(smooth) < 0.05 and max(raw) > 0.2
+
+
 def _knn_edges(points, k=8):
     _, nb = cKDTree(points).query(points, k + 1)
     e = np.sort(np.column_stack([np.repeat(np.arange(len(points)), k), nb[:, 1:].ravel()]), axis=1)
@@ -111,5 +142,6 @@ def test_a_subsampled_mesh_cuts_on_its_cells_with_the_input_normals():
     p, f, truth = capsule_chain(3)
     dec = decompose(Shape(p, f), n_parts=3, rigging=False, creases=True, max_points=600)
     assert dec.prepared.subsampled and "creases" in dec.timings
-    # 0.019 measured; 0.032 without creases, 0.047 with the normals turned inside out
+    # 0.018 measured; 0.032 without creases, 0.021 with the faces turned inside out (0.047 before the
+    # normals were smoothed)
     assert rand_distance(dec.labels, truth) < 0.027

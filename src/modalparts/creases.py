@@ -32,7 +32,7 @@ from scipy.sparse import csgraph
 
 from .clustering import label_pairs
 
-__all__ = ["cloud_normals", "edge_capacities", "snap_to_creases"]
+__all__ = ["cloud_normals", "crease_normals", "edge_capacities", "snap_to_creases", "taubin_smooth"]
 
 log = logging.getLogger(__name__)
 
@@ -116,6 +116,58 @@ def cloud_normals(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
     nrm = np.where(parity[:, None] == 1, -nrm, nrm)
     sign = np.bincount(comp, weights=np.einsum("ij,ij->i", points - points.mean(axis=0), nrm))
     return nrm * np.where(sign[comp] < 0, -1.0, 1.0)[:, None]
+
+
+def taubin_smooth(points: np.ndarray, edges: np.ndarray, iterations: int, *, lamb: float = 0.5,
+                  mu: float = -0.53) -> np.ndarray:
+    """`points` after `iterations` rounds of Taubin's smoothing along `edges` ``(E, 2)``.
+
+    Each round moves every point by `lamb`, then by `mu`, times its offset to
+    the mean of its neighbours: the noise goes, the shape's coarse bends
+    (a limb's crease with the body) stay, and unlike plain Laplacian
+    smoothing the surface does not shrink (Taubin 1995, "A signal processing
+    approach to fair surface design")."""
+    n = len(points)
+    A = sp.coo_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
+                      shape=(n, n)).tocsr()
+    A.data[:] = 1.0
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    P = (sp.diags(1.0 / np.maximum(deg, 1.0)) @ A).tocsr()
+    x = np.array(points, dtype=np.float64)
+    for _ in range(int(iterations)):
+        x += lamb * (P @ x - x)
+        x += mu * (P @ x - x)
+    return x
+
+
+def crease_normals(points: np.ndarray, edges: np.ndarray, faces: np.ndarray | None = None,
+                   reference: np.ndarray | None = None, *, iterations: int = 150) -> np.ndarray:
+    """Unit normals ``(n, 3)`` for the crease cuts: those of the surface after
+    :func:`taubin_smooth` (`iterations` rounds along `edges`).
+
+    A mesh (`faces`) takes its smoothed faces' area-weighted normals; where
+    the faces carry no orientation (the dual triangles of a subsample), each
+    face is turned to agree with its corners' `reference` normals. A cloud
+    takes :func:`cloud_normals` of the smoothed points (the pipeline smooths
+    no cloud: see :func:`modalparts.pipeline._crease_graph`).
+
+    Why smoothed: under noise of 1% of the diagonal along the normals the
+    raw normals' angles drown the creases and the cuts wandered (PSB 201
+    against its clean result 0.096 with the hierarchy); after 150 rounds,
+    0.065, and the clean PSB models score 0.0956 instead of 0.099 (5 rounds
+    0.0968, 50 rounds 0.0975; ``docs/EXPERIMENTS.md``).
+    """
+    x = taubin_smooth(points, edges, iterations)
+    if faces is None:
+        return cloud_normals(x, edges)
+    f = np.asarray(faces, dtype=np.int64)
+    fn = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
+    if reference is not None:
+        side = np.einsum("ij,ij->i", fn, reference[f].sum(axis=1))
+        fn *= np.where(side < 0, -1.0, 1.0)[:, None]
+    nrm = np.stack([np.bincount(f.ravel(), np.repeat(fn[:, c], 3), len(x)) for c in range(3)], axis=1)
+    length = np.linalg.norm(nrm, axis=1, keepdims=True)
+    return np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
 
 
 def snap_to_creases(points: np.ndarray, labels: np.ndarray, edges: np.ndarray, normals: np.ndarray, *,

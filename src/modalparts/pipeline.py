@@ -26,7 +26,7 @@ from . import __version__
 from .articulation import articulation, weighted_rigidity
 from .boundary import kernels_and_supports, optimize_boundaries
 from .clustering import cluster, merge_small_parts
-from .creases import cloud_normals, snap_to_creases
+from .creases import crease_normals, snap_to_creases
 from .energy import arap_hessian, arap_operators
 from .errors import InputError, check_int
 from .hierarchy import hierarchical_refinement, refine_part, relabel_leaves
@@ -71,21 +71,27 @@ def _lengths(points: np.ndarray, W: sp.spmatrix) -> sp.csr_matrix:
     return sp.csr_matrix((np.maximum(d, 1e-300), (c.row, c.col)), shape=W.shape)
 
 
-def _crease_graph(input_points, input_faces, points, faces, vertex_map, W) -> tuple[np.ndarray, np.ndarray]:
+def _crease_graph(input_points, input_faces, points, faces, vertex_map, W, subsampled) -> tuple[np.ndarray, np.ndarray]:
     """Edges ``(E, 2)`` and unit normals ``(n, 3)`` of the analysis `points` for
     :func:`modalparts.creases.snap_to_creases`: a mesh's edges (for a
-    subsample, its cells' adjacencies, `faces`) and its vertex normals
-    averaged over each analysis point's input vertices (`vertex_map`); a
-    cloud's neighbourhood graph `W` and normals estimated on it."""
+    subsample, its cells' adjacencies, `faces`), a cloud's neighbourhood
+    graph `W`; a mesh's normals are those of its smoothed surface
+    (:func:`modalparts.creases.crease_normals`), a subsample's faces turned
+    to agree with the input's vertex normals averaged over each analysis
+    point's input vertices (`vertex_map`)."""
     n = len(points)
     if input_faces is not None and faces is not None:
-        vn = vertex_normals(input_points, input_faces, missing=0.0)  # unused vertices add nothing below
-        agg = np.stack([np.bincount(vertex_map, weights=vn[:, c], minlength=n) for c in range(3)], axis=1)
-        norm = np.linalg.norm(agg, axis=1, keepdims=True)
-        return mesh_edges(faces), np.divide(agg, norm, out=np.zeros_like(agg), where=norm > 0)
+        reference = None
+        if subsampled:
+            vn = vertex_normals(input_points, input_faces, missing=0.0)  # unused vertices add nothing
+            reference = np.stack([np.bincount(vertex_map, weights=vn[:, c], minlength=n) for c in range(3)], axis=1)
+        edges = mesh_edges(faces)
+        return edges, crease_normals(points, edges, faces, reference)
     g = sp.triu(sp.coo_matrix(W), k=1).tocoo()
     edges = np.unique(np.column_stack([g.row, g.col]).astype(np.int64), axis=0)
-    return edges, cloud_normals(points, edges)
+    # no smoothing: a cloud's radius graph spans thin parts from side to side, and smoothing
+    # flattens them (PSB 201 as a cloud: 0.158 against the humans unsmoothed, 0.201 after 150 rounds)
+    return edges, crease_normals(points, edges, iterations=0)
 
 
 def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarray, input_points: np.ndarray,
@@ -323,7 +329,7 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         t = time.perf_counter()
         before = point_labels
         point_labels = snap_to_creases(prep.points, point_labels, *_crease_graph(
-            shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W))
+            shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W, prep.subsampled))
         point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
         if nodes is not None:
             relabel_leaves(nodes, before, point_labels)
@@ -394,7 +400,7 @@ def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max
     if state.get("creases") and k > 1:
         # the new boundaries, like the saved ones, onto the creases nearby
         graph = _crease_graph(state["input_points"], state["input_faces"], points, state.get("faces"),
-                              state["vertex_map"], W)
+                              state["vertex_map"], W, bool(state["subsampled"]))
         moved = snap_to_creases(points, labels, *graph, only=new_ids)
         if all((moved == p).any() for p in new_ids):
             labels = moved
