@@ -12,14 +12,22 @@ and Tal's fuzzy-region cut, 2003); the points outside the band keep their
 parts. The band is a fraction of the smaller part's extent, so a cut moves
 along a joint's bending zone but never through a part.
 
+The normals are those of the surface after Taubin smoothing
+(:func:`crease_normals`): under noise of 1% of the diagonal along the
+normals the raw normals drowned the creases and the cuts wandered (PSB 201
+drifted 0.096 from its clean result with the hierarchy; smoothed, 0.078),
+and the clean models gain a little too.
+
 Opt-in (``decompose(creases=True)``, ``--creases``): on PSB it takes the
-mean 1 - Rand index from 0.160 to 0.121 (0.143 to 0.099 with the
-hierarchy), but under noise of 1% of the diagonal along the normals the
-creases drown, the cut lands elsewhere in the band, and the results drift
-from the clean ones by 0.10-0.19 (PSB 1, 201) against 0.02-0.03 without
-(``benchmarks/robustness.py --creases``). Where a part's boundary is no
-joint (too few parts), its band can hold two creases (a thigh's knee and
-hip) and the choice between them is fragile.
+mean 1 - Rand index from 0.160 to 0.120 (0.143 to 0.096 with the
+hierarchy), and with the hierarchy it meets every robustness target that
+the hierarchy meets (``benchmarks/robustness.py --hierarchy --creases``).
+But on point clouds it gains nothing: a cloud's Sec. 6 boundaries sit
+elsewhere and the band often misses the crease (PSB 201 as a cloud 0.158,
+0.154 without creases, against 0.063 for its mesh), so cloud and mesh
+results drift apart by more than the 0.03 that the default keeps. Where a
+part's boundary is no joint (too few parts), its band can hold two creases
+(a thigh's knee and hip) and the choice between them is fragile.
 """
 
 from __future__ import annotations

@@ -205,9 +205,9 @@ def decompose(
         After Section 6 (with `refine`), move every boundary between two
         parts onto the cheapest cut, across concave creases, within a band
         around it (:func:`modalparts.creases.snap_to_creases`; not in the
-        paper). PSB dev 1 - Rand: 0.160 -> 0.121 (0.143 -> 0.099 with
-        `hierarchy`). Opt-in: strong noise moves the cuts elsewhere (see
-        :mod:`modalparts.creases`).
+        paper). PSB dev 1 - Rand: 0.160 -> 0.120 (0.143 -> 0.096 with
+        `hierarchy`). Opt-in: a point cloud's cuts gain nothing, so clouds
+        and meshes drift apart (see :mod:`modalparts.creases`).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
