@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_hierarchy", "psb_creases",
                                                    "psb_hierarchy_creases", "robustness", "robustness_hierarchy",
                                                    "robustness_options",
-                                                   "count", "rigs", "counts")}
+                                                   "count", "count_creases", "rigs", "counts")}
     jobs = [
         ("psb", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb"), "--markdown", str(md["psb"])]),
         ("psb_cloud", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_cloud"), "--input", "cloud",
@@ -92,8 +92,11 @@ def main(argv=None) -> int:
         ("robustness_options", ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / "robustness_options"),
                                 "--hierarchy", "--creases", "--markdown", str(md["robustness_options"])]),
         ("count", ["benchmarks/count_independence.py", "--data", data, "--markdown", str(md["count"])]),
+        ("count_creases", ["benchmarks/count_independence.py", "--data", data, "--creases", "--markdown",
+                           str(md["count_creases"])]),
         ("poses", ["benchmarks/poses.py", "--data", data]),
         ("poses_hierarchy", ["benchmarks/poses.py", "--data", data, "--hierarchy"]),
+        ("poses_hierarchy_creases", ["benchmarks/poses.py", "--data", data, "--hierarchy", "--creases"]),
         ("rigs", ["benchmarks/rigs.py", "--data", data, "--markdown", str(md["rigs"])]),
         ("speed", ["benchmarks/core.py", "speed", "--data", data]),
     ]
