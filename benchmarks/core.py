@@ -28,7 +28,7 @@ CASE = r"""
 import json, resource, sys, time
 import numpy as np, trimesh
 import modalparts as mp
-kind, path, backend, hier = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4] == "1"
+kind, path, backend, plain = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4] == "1"
 t0 = time.perf_counter()
 if kind == "mesh":
     shape = mp.load(path)
@@ -42,15 +42,16 @@ elif kind == "cloud":
     pts, _ = trimesh.sample.sample_surface(m, 1_000_000, seed=0)
     shape = mp.Shape(pts, None, name="cloud")
 t_load = time.perf_counter() - t0
-dec = mp.decompose(shape, backend=backend, hierarchy=hier)
+dec = mp.decompose(shape, backend=backend, **({"hierarchy": False, "creases": False} if plain else {}))
 print(json.dumps({"n_input": len(shape.points), "n_analysis": len(dec.prepared.points), "n_parts": dec.n_parts,
                   "load_s": t_load, "backend": dec.modes.backend,
                   "timings": dec.timings, "peak_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6}))
 """
 
 
-def run_case(kind, path, backend="auto", hierarchy=False):
-    r = subprocess.run([sys.executable, "-c", CASE, kind, str(path), backend, "1" if hierarchy else "0"],
+def run_case(kind, path, backend="auto", plain=False):
+    """One decompose in its own process: decompose's defaults, or with `plain` no hierarchy and no creases."""
+    r = subprocess.run([sys.executable, "-c", CASE, kind, str(path), backend, "1" if plain else "0"],
                        capture_output=True, text=True)
     if r.returncode:
         return {"error": r.stderr.strip().splitlines()[-1]}
@@ -59,13 +60,13 @@ def run_case(kind, path, backend="auto", hierarchy=False):
 
 def speed(data: Path):
     print("## speed (2-core machine; each case in its own process)")
-    print("| case | input points | analysed | parts | modes s | clustering s | boundary s | hierarchy s | rig s | "
-          "decompose s | peak GB |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| case | input points | analysed | parts | modes s | clustering s | boundary s | hierarchy s | creases s | "
+          "rig s | decompose s | peak GB |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     horse = data / "meshes" / "horse-48k.ply"
     cases = [
         ("horse-48k mesh", "mesh", horse),
-        ("horse-48k mesh, --hierarchy", "mesh-hier", horse),
+        ("horse-48k mesh, --no-hierarchy --no-creases", "mesh-plain", horse),
         ("horse-48k mesh, SuperLU fallback", "mesh-splu", horse),
         ("PSB 281 armadillo", "mesh", data / "psb-dev" / "off" / "281.off"),
         ("horse subdivided (776k-vertex mesh)", "subdivided", horse),
@@ -73,12 +74,13 @@ def speed(data: Path):
     ]
     for name, kind, path in cases:
         backend = "splu" if kind.endswith("-splu") else "auto"
-        r = run_case(kind.split("-")[0], path, backend, hierarchy=kind.endswith("-hier"))
+        r = run_case(kind.split("-")[0], path, backend, plain=kind.endswith("-plain"))
         if "error" in r:
             print(f"| {name} | failed: {r['error']} |")
             continue
         t = r["timings"]
-        cols = [f"{t[k]:.1f}" if k in t else "-" for k in ("modes", "clustering", "boundary", "hierarchy", "rig")]
+        cols = [f"{t[k]:.1f}" if k in t else "-" for k in ("modes", "clustering", "boundary", "hierarchy", "creases",
+                                                            "rig")]
         print(f"| {name} | {r['n_input']} | {r['n_analysis']} | {r['n_parts']} | {' | '.join(cols)} | "
               f"{t['total']:.1f} | {r['peak_gb']:.2f} |", flush=True)
 

@@ -48,7 +48,8 @@ def main(argv=None) -> None:
     ap.add_argument("--models", nargs="+", default=["horse", "1"])
     ap.add_argument("--counts", nargs=2, type=int, default=[5, 12], metavar=("FEW", "MANY"))
     ap.add_argument("--markdown", type=Path, default=None)
-    ap.add_argument("--creases", action="store_true", help="decompose with the boundaries moved onto creases")
+    ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
+                    help="with or without the boundaries moved onto creases (default: decompose's, meshes only)")
     args = ap.parse_args(argv)
     few, many = args.counts
     t0 = time.perf_counter()
@@ -66,8 +67,8 @@ def main(argv=None) -> None:
             decs = []
             for n in (few, many):
                 say(f"[{name}] hierarchy={hierarchy} n_parts={n} ...")
-                dec = mp.decompose(shape, n_parts=n, rng=0, refine=True, hierarchy=hierarchy, creases=args.creases,
-                                   rigging=False)
+                opts = {} if args.creases is None else {"creases": args.creases}
+                dec = mp.decompose(shape, n_parts=n, rng=0, refine=True, hierarchy=hierarchy, rigging=False, **opts)
                 say(f"[{name}]   -> {dec.n_parts} parts, {dec.timings['total']:.1f} s")
                 decs.append(dec)
             a, b = decs
@@ -92,7 +93,8 @@ def main(argv=None) -> None:
     if args.markdown:
         cmd = "python benchmarks/count_independence.py " + shlex.join(sys.argv[1:] if argv is None else argv)
         args.markdown.parent.mkdir(parents=True, exist_ok=True)
-        title = "## Independence from the initial part count" + (", creases" if args.creases else "")
+        title = "## Independence from the initial part count" + ("" if args.creases is None else
+                                                                  ", creases" if args.creases else ", no creases")
         args.markdown.write_text("\n".join([title, "",
                                             f"Regenerate: `{cmd}`", "", *lines]) + "\n")
         say(f"wrote {args.markdown}")

@@ -1,7 +1,7 @@
 """Pose independence: decompose the horse in its 10 poses (identical connectivity)
 and compare every pair's labels vertex by vertex (1 - Rand index).
 
-    python benchmarks/poses.py [--data ../shared/data] [--no-refine] [--hierarchy] [--creases]
+    python benchmarks/poses.py [--data ../shared/data] [--no-refine] [--[no-]hierarchy] [--[no-]creases]
 
 Target (issue 3): any two poses agree to 1 - Rand index <= 0.05.
 """
@@ -23,16 +23,17 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--no-refine", dest="refine", action="store_false")
-    ap.add_argument("--hierarchy", action="store_true")
-    ap.add_argument("--creases", action="store_true")
+    ap.add_argument("--hierarchy", action=argparse.BooleanOptionalAction, default=None)
+    ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None)
     args = ap.parse_args()
+    opts = {k: v for k, v in (("hierarchy", args.hierarchy), ("creases", args.creases)) if v is not None}
     files = sorted((args.data / "poses" / "horse").glob("*.obj"), key=lambda p: int(p.stem))
-    runs = [mp.decompose(mp.load(f), refine=args.refine, hierarchy=args.hierarchy, creases=args.creases,
-                          rigging=False) for f in files]
+    runs = [mp.decompose(mp.load(f), refine=args.refine, rigging=False, **opts) for f in files]
     n = len(runs)
     D = np.array([[rand_distance(a.labels, b.labels) for b in runs] for a in runs])
-    print(f"## Pose independence: the horse's {len(files)} poses (refine={args.refine}, hierarchy={args.hierarchy}"
-          f"{', creases=True' if args.creases else ''})\n")
+    p = runs[0].parameters
+    print(f"## Pose independence: the horse's {len(files)} poses (refine={args.refine}, hierarchy={p['hierarchy']}, "
+          f"creases={p['creases']})\n")
     print("| pose | parts | mean 1 - RI to the other poses | worst |")
     print("|---|---|---|---|")
     for i, (f, r) in enumerate(zip(files, runs, strict=True)):

@@ -1,7 +1,7 @@
 """Princeton Segmentation Benchmark: modalparts against the human segmentations.
 
     python benchmarks/psb.py DATA_DIR [--out DIR] [--models 1,81] [--parts auto|benchmark]
-                             [--reuse] [--markdown PATH] [--input mesh|cloud] [--hierarchy] [--creases]
+                             [--reuse] [--markdown PATH] [--input mesh|cloud] [--[no-]hierarchy] [--[no-]creases]
 
 DATA_DIR is laid out like ../shared/data/psb-dev: ``off/<id>.off`` and
 ``seg/<id>/*.seg`` (the human segmentations), optionally ``nSeg-ByModel.txt``
@@ -80,7 +80,7 @@ def target_counts(data: Path) -> list[int]:
 
 
 def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int], reuse: bool,
-              cloud: bool = False, hierarchy: bool = False, creases: bool = False) -> dict:
+              cloud: bool = False, options: dict | None = None) -> dict:
     shape = load(data / "off" / f"{mid}.off")
     human_files = sorted((data / "seg" / str(mid)).glob("*.seg"))
     humans = [np.loadtxt(p, dtype=np.int64, ndmin=1) for p in human_files]
@@ -96,11 +96,11 @@ def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int]
             n_parts = targets[mid - 1]
         t = time.perf_counter()
         if cloud:  # the vertices alone, as a point cloud; faces take their vertices' parts
-            dec = decompose(Shape(shape.points, None, name=shape.name), n_parts=n_parts, hierarchy=hierarchy,
-                            creases=creases, rigging=False)
+            dec = decompose(Shape(shape.points, None, name=shape.name), n_parts=n_parts, rigging=False,
+                            **(options or {}))
             labels = face_labels_from_vertices(shape.faces, dec.labels)
         else:
-            dec = decompose(shape, n_parts=n_parts, hierarchy=hierarchy, creases=creases, rigging=False)
+            dec = decompose(shape, n_parts=n_parts, rigging=False, **(options or {}))
             labels = dec.face_labels
         seconds = time.perf_counter() - t
         write_seg(seg_path, labels)
@@ -246,9 +246,14 @@ def main(argv=None) -> int:
     ap.add_argument("--markdown", type=Path, metavar="PATH", help="also write the tables to this Markdown file")
     ap.add_argument("--input", choices=("mesh", "cloud"), default="mesh",
                     help="decompose the mesh, or its vertices alone as a point cloud (faces labelled from them)")
-    ap.add_argument("--hierarchy", action="store_true", help="with the hierarchical refinement (Sec. 6.3)")
-    ap.add_argument("--creases", action="store_true", help="with the boundaries moved onto creases")
+    ap.add_argument("--hierarchy", action=argparse.BooleanOptionalAction, default=None,
+                    help="with or without the hierarchical refinement (Sec. 6.3; default: decompose's, with)")
+    ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
+                    help="with or without the boundaries moved onto creases (default: decompose's, meshes only)")
     args = ap.parse_args(argv)
+    options = {k: v for k, v in (("hierarchy", args.hierarchy), ("creases", args.creases)) if v is not None}
+    hierarchy = args.hierarchy is not False
+    creases = args.creases if args.creases is not None else args.input == "mesh"
     if not (args.data / "off").is_dir():
         raise SystemExit(f"psb.py: {args.data} has no off/ folder")
     ids = model_ids(args.data, args.models)
@@ -258,7 +263,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     for mid in ids:
         r = run_model(args.data, args.out, mid, parts=args.parts, targets=targets, reuse=args.reuse,
-                      cloud=args.input == "cloud", hierarchy=args.hierarchy, creases=args.creases)
+                      cloud=args.input == "cloud", options=options)
         say(f"model {mid} ({r['category']}, {r['faces']} faces): {r['parts']} parts, decompose {fmt(r['seconds'])} s, "
             f"evaluation {r['eval_seconds']:.2f} s; 1-RI {fmt(r['ours']['rand_distance'])} "
             f"(humans {fmt(r['human']['rand_distance'] if r['human'] else None)})")
@@ -275,12 +280,12 @@ def main(argv=None) -> int:
         images = "\n".join(f"![{title}]({os.path.relpath(p, md.parent)})" for (_, title), p in zip(CHARTS, pngs,
                                                                                                   strict=True))
         md.write_text(
-            f"## Princeton Segmentation Benchmark ({args.input} input{', hierarchy' if args.hierarchy else ''}"
-            f"{', creases' if args.creases else ''})\n\n"
+            f"## Princeton Segmentation Benchmark ({args.input} input"
+            f"{'' if hierarchy else ', no hierarchy'}{'' if creases else ', no creases'})\n\n"
             f"Regenerate: `{command}`\n\n"
             f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC; {machine()}; part count: {args.parts}; "
-            f"input: {args.input}; hierarchy: {'yes' if args.hierarchy else 'no'}; "
-            f"creases: {'yes' if args.creases else 'no'}.\n\n"
+            f"input: {args.input}; hierarchy: {'yes' if hierarchy else 'no'}; "
+            f"creases: {'yes' if creases else 'no'}.\n\n"
             + text + "\n" + images + "\n"
         )
         say(f"wrote {md}")

@@ -69,34 +69,32 @@ def main(argv=None) -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     data = str(args.data)
     # section files beside RESULTS.md, so the pictures they link are relative to docs/
-    md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_hierarchy", "psb_creases",
-                                                   "psb_hierarchy_creases", "robustness", "robustness_hierarchy",
-                                                   "robustness_options",
-                                                   "count", "count_creases", "rigs", "counts")}
+    md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_plain", "psb_hierarchy", "psb_creases",
+                                                   "robustness", "robustness_plain", "robustness_hierarchy",
+                                                   "count", "rigs", "counts")}
+
+    def psb(name, *flags):
+        return (name, ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / name), *flags,
+                       "--markdown", str(md[name])])
+
+    def robustness(name, *flags):
+        return (name, ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / name), *flags,
+                       "--markdown", str(md[name])])
+
+    # decompose's defaults first (the hierarchy, and the crease cuts for meshes), then without them
     jobs = [
-        ("psb", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb"), "--markdown", str(md["psb"])]),
-        ("psb_cloud", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_cloud"), "--input", "cloud",
-                       "--markdown", str(md["psb_cloud"])]),
-        ("psb_hierarchy", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_hierarchy"), "--hierarchy",
-                           "--markdown", str(md["psb_hierarchy"])]),
-        ("psb_creases", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_creases"), "--creases",
-                         "--markdown", str(md["psb_creases"])]),
-        ("psb_hierarchy_creases", ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / "psb_hierarchy_creases"),
-                                   "--hierarchy", "--creases", "--markdown", str(md["psb_hierarchy_creases"])]),
+        psb("psb"),
+        psb("psb_cloud", "--input", "cloud"),
+        psb("psb_plain", "--no-hierarchy", "--no-creases"),
+        psb("psb_hierarchy", "--no-creases"),
+        psb("psb_creases", "--no-hierarchy"),
         ("counts", ["benchmarks/counts.py", "--markdown", str(md["counts"])]),
-        ("robustness", ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / "robustness"),
-                        "--markdown", str(md["robustness"])]),
-        ("robustness_hierarchy", ["benchmarks/robustness.py", "--data", data, "--out",
-                                  str(OUT / "robustness_hierarchy"), "--hierarchy", "--markdown",
-                                  str(md["robustness_hierarchy"])]),
-        ("robustness_options", ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / "robustness_options"),
-                                "--hierarchy", "--creases", "--markdown", str(md["robustness_options"])]),
+        robustness("robustness"),
+        robustness("robustness_plain", "--no-hierarchy", "--no-creases"),
+        robustness("robustness_hierarchy", "--no-creases"),
         ("count", ["benchmarks/count_independence.py", "--data", data, "--markdown", str(md["count"])]),
-        ("count_creases", ["benchmarks/count_independence.py", "--data", data, "--creases", "--markdown",
-                           str(md["count_creases"])]),
         ("poses", ["benchmarks/poses.py", "--data", data]),
-        ("poses_hierarchy", ["benchmarks/poses.py", "--data", data, "--hierarchy"]),
-        ("poses_hierarchy_creases", ["benchmarks/poses.py", "--data", data, "--hierarchy", "--creases"]),
+        ("poses_plain", ["benchmarks/poses.py", "--data", data, "--no-hierarchy", "--no-creases"]),
         ("rigs", ["benchmarks/rigs.py", "--data", data, "--markdown", str(md["rigs"])]),
         ("speed", ["benchmarks/core.py", "speed", "--data", data]),
     ]

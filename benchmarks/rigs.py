@@ -3,8 +3,9 @@
     python benchmarks/rigs.py [--data ../shared/data] [--markdown PATH] [--models cow cheburashka]
 
 For the cow and the cheburashka, with the automatic part count, with the artist's bone count
-(``n_parts`` = number of artist bones that carry weight), and with the automatic count plus the
-hierarchical refinement (``hierarchy=True``):
+(``n_parts`` = number of artist bones that carry weight), both with decompose's defaults (the
+hierarchy and the crease cuts), and with the automatic count without them (``hierarchy=False,
+creases=False``):
 
 - ``1-RI``: our parts (``dec.labels``) vs the argmax of the artist weights, 1 - Rand index over
   vertices (target <= 0.15);
@@ -161,19 +162,20 @@ def pose_errors(rest, posed, labels, weights, n, diag):
     return float(d.mean()), float(d.max())
 
 
-def evaluate(name, shape, W_art, J_art, bones, poses, n_parts, notes, hierarchy=False):
+def evaluate(name, shape, W_art, J_art, bones, poses, n_parts, notes, options=None):
     rest = shape.points
     diag = float(np.linalg.norm(np.ptp(rest, axis=0)))
     art_labels = np.argmax(W_art, axis=1)
     B = W_art.shape[1]
     t = time.perf_counter()
-    row = {"model": name, "requested": ("auto" if n_parts is None else str(n_parts)) + (" + hierarchy" if hierarchy
-                                                                                          else "")}
+    options = options or {}
+    row = {"model": name, "requested": ("auto" if n_parts is None else str(n_parts))
+           + "".join(f", {'' if v else 'no '}{k}" for k, v in options.items())}
     try:
-        dec = mp.decompose(shape, rng=0, n_parts=n_parts, hierarchy=hierarchy)
+        dec = mp.decompose(shape, rng=0, n_parts=n_parts, **options)
     except Exception as exc:  # the rig stage failed: keep the parts-only measures
         msg = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
-        dec = mp.decompose(shape, rng=0, n_parts=n_parts, hierarchy=hierarchy, rigging=False)
+        dec = mp.decompose(shape, rng=0, n_parts=n_parts, rigging=False, **options)
         wall = time.perf_counter() - t
         size = np.bincount(dec.labels, minlength=dec.n_parts)
         row.update(K=dec.n_parts, J=0, rig_s=float("nan"), total_s=wall, ri=rand_distance(dec.labels, art_labels),
@@ -362,10 +364,10 @@ def main():
                 err = np.linalg.norm(pose_vertices(shape.points, W, A) - P, axis=1).max() / diag
                 notes.append(f"{name}: {stem}.obj = LBS of the artist weights with {stem}.Tmat up to {pct(err)} "
                              f"of the diagonal (max vertex)")
-        for n_parts, hierarchy in ((None, False), (carry, False), (None, True)):
-            print(f"[{name}] decompose n_parts={n_parts or 'auto'} hierarchy={hierarchy} ...", flush=True)
+        for n_parts, options in ((None, {}), (carry, {}), (None, {"hierarchy": False, "creases": False})):
+            print(f"[{name}] decompose n_parts={n_parts or 'auto'} {options or 'defaults'} ...", flush=True)
             rows.append(evaluate(name, shape, W, J, bones, poses if name == "cow" else [], n_parts, notes,
-                                 hierarchy=hierarchy))
+                                 options=options))
     buf = io.StringIO()
     with redirect_stdout(buf):
         report(rows, notes)

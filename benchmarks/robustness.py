@@ -1,7 +1,7 @@
 """Robustness (the paper's Fig. 7 and more): perturb a model, decompose again, compare with the clean result.
 
     python benchmarks/robustness.py [--data ../shared/data] [--models horse 1 81 201] [--out /tmp/bench-out]
-                                    [--markdown PATH] [--perturbations NAME ...] [--seed 0] [--hierarchy] [--creases]
+                                    [--markdown PATH] [--perturbations NAME ...] [--seed 0] [--[no-]hierarchy] [--[no-]creases]
 
 Models: ``horse`` (or any ``NAME`` with ``DATA/poses/NAME/1.obj``), a PSB id (``DATA/psb-dev/off/<id>.off``,
 scored against its human segmentations too) or a path to a mesh file. Default: the horse and PSB 1, 81, 201.
@@ -291,7 +291,7 @@ def psb_score(face_labels: np.ndarray, humans: list) -> float:
     return float(np.mean([rand_distance(face_labels, h) for h in humans]))
 
 
-OPTIONS = {"hierarchy": False, "creases": False}  # decompose's options, from the command line
+OPTIONS: dict = {}  # decompose's options given on the command line (the others take decompose's defaults)
 
 
 def decompose(shape: mp.Shape):
@@ -411,10 +411,12 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench-out"))
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--hierarchy", action="store_true", help="decompose with the hierarchy (Sec. 6.3)")
-    ap.add_argument("--creases", action="store_true", help="decompose with the boundaries moved onto creases")
+    ap.add_argument("--hierarchy", action=argparse.BooleanOptionalAction, default=None,
+                    help="decompose with or without the hierarchy (Sec. 6.3; default: decompose's, with)")
+    ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
+                    help="with or without the boundaries moved onto creases (default: decompose's, meshes only)")
     args = ap.parse_args(argv)
-    OPTIONS.update(hierarchy=args.hierarchy, creases=args.creases)
+    OPTIONS.update({k: v for k, v in (("hierarchy", args.hierarchy), ("creases", args.creases)) if v is not None})
     tokens = [t for m in args.models for t in m.split(",") if t]
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -434,7 +436,7 @@ def main(argv=None) -> None:
     print(f"\ntotal {time.perf_counter() - t0:.0f} s; pictures: {', '.join(map(str, pictures))}")
     if args.markdown:
         cmd = "python benchmarks/robustness.py " + shlex.join(sys.argv[1:] if argv is None else argv)
-        opts = ", ".join(k for k, v in OPTIONS.items() if v)
+        opts = ", ".join(k if v else f"no {k}" for k, v in OPTIONS.items())
         head = [f"## Robustness (Fig. 7){f', {opts}' if opts else ''}", "", f"Regenerate: `{cmd}`", "",
                 f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, {platform.platform()}, "
                 f"{platform.processor() or platform.machine()}, modalparts {mp.__version__}", ""]

@@ -126,8 +126,8 @@ def test_creases_on_decompose_and_on_refine(tmp_path):
     src = tmp_path / "chain.obj"
     trimesh.Trimesh(p, f, process=False).export(src)
     out = tmp_path / "out"
-    assert main(["-q", "decompose", str(src), "-o", str(out), "--parts", "2", "--creases", "--no-preview",
-                 "--no-rig"]) == 0
+    assert main(["-q", "decompose", str(src), "-o", str(out), "--parts", "2", "--no-hierarchy", "--creases",
+                 "--no-preview", "--no-rig"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["parameters"]["creases"] is True and "creases" in summary["timings"]
     # the refined part's new boundary moves onto its crease too

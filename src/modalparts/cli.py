@@ -67,12 +67,13 @@ def _add_decompose_options(p):
     p.add_argument("--no-refine", dest="refine", action="store_false",
                    help="skip Sec. 6, the boundary optimization and the hierarchy (give the initial "
                         "decomposition of Sec. 5)")
-    p.add_argument("--hierarchy", action="store_true", help="hierarchical refinement, Sec. 6.3")
-    p.add_argument("--no-hierarchy", dest="hierarchy", action="store_false", help="without it (the default)")
-    p.add_argument("--creases", action="store_true",
+    p.add_argument("--hierarchy", action="store_true", default=True,
+                   help="hierarchical refinement, Sec. 6.3 (the default)")
+    p.add_argument("--no-hierarchy", dest="hierarchy", action="store_false", help="without it")
+    p.add_argument("--creases", action="store_true", default=None,
                    help="move every part boundary onto the cheapest cut across concave creases nearby (not in the "
-                        "paper; better on clean meshes, less robust to noise)")
-    p.add_argument("--no-creases", dest="creases", action="store_false", help="without it (the default)")
+                        "paper; the default for meshes, not for point clouds)")
+    p.add_argument("--no-creases", dest="creases", action="store_false", help="without it")
     p.add_argument("--no-rig", dest="rigging", action="store_false",
                    help="skip the weights and skeleton (weights.npy, skeleton.json, rig.glb, skeleton.bvh, rig.txt)")
     p.add_argument("--no-preview", action="store_true", help="skip preview.png")
@@ -99,12 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "repeatable")
     q.add_argument("-o", "--output", metavar="PNG", help="picture to write (default OUTDIR/posed.png)")
     q.add_argument("--mesh", metavar="PLY", help="also write the posed shape as PLY (float64 coordinates)")
-    d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/, with the "
-                                    "hierarchical refinement")
+    d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
     _add_decompose_options(d)
-    # the whole of Sec. 6: without the hierarchy the automatic count stops at the cow's first knee,
-    # its tail (2 parts); refined, the cow gets its legs, head, ears and tail (11 parts)
-    d.set_defaults(hierarchy=True)
     evaluate.add_parser(sub)
     return parser
 

@@ -161,8 +161,8 @@ def decompose(
     max_points: int = 20000,
     backend: str = "auto",
     refine: bool = True,
-    hierarchy: bool = False,
-    creases: bool = False,
+    hierarchy: bool = True,
+    creases: bool | None = None,
     cluster_modes: int | None = 20,
     stiffness=None,
     rigging: bool = True,
@@ -192,22 +192,23 @@ def decompose(
         How many of the lowest modes drive the initial clustering (Sec. 5.2);
         ``None`` uses all (the paper). The boundary optimization uses the
         span of all modes. See the module docstring for why.
-    hierarchy : bool, default=False
+    hierarchy : bool, default=True
         Refine every part hierarchically (Sec. 6.3): a part is split with
         its own fields while its ``kappa_1`` is below ``lambda_Nt``, its
         softest field has a joint and the split stiffens it; then adjacent
         parts whose union would stop the refinement are merged
-        (:func:`modalparts.hierarchy.hierarchical_refinement`). Opt-in: its
-        decisions at weak joints flip under perturbations that the default
-        absorbs (PSB 1 with noise of 1% of the diagonal: 0.12 from its clean
-        result, the thighs merged with the torso).
-    creases : bool, default=False
+        (:func:`modalparts.hierarchy.hierarchical_refinement`). Without it
+        the result depends on the initial count (the horse from 5 and from
+        12 initial parts: 1 - RI 0.37 apart; with it 0.02).
+    creases : bool or None, default=None
         After Section 6 (with `refine`), move every boundary between two
         parts onto the cheapest cut, across concave creases, within a band
         around it (:func:`modalparts.creases.snap_to_creases`; not in the
-        paper). PSB dev 1 - Rand: 0.160 -> 0.120 (0.143 -> 0.096 with
-        `hierarchy`). Opt-in: a point cloud's cuts gain nothing, so clouds
-        and meshes drift apart (see :mod:`modalparts.creases`).
+        paper). PSB dev 1 - Rand: 0.143 -> 0.096 with `hierarchy` (0.160 ->
+        0.120 without). ``None``: for meshes, not for point clouds, whose
+        cuts it does not improve (their Sec. 6 boundaries often lie too far
+        from the creases, see :mod:`modalparts.creases`; a test's limb star
+        as a cloud falls from 0.99 to 0.90 agreement).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
@@ -224,6 +225,8 @@ def decompose(
     """
     t_start = time.perf_counter()
     shape = as_shape(shape)
+    if creases is None:
+        creases = shape.is_mesh
     if neighborhood_kind not in KINDS:
         raise InputError(f"unknown neighborhood kind {neighborhood_kind!r}; choose one of {', '.join(KINDS)}")
     # parameters are checked before the expensive stages, not after them
