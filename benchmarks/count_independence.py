@@ -49,7 +49,7 @@ def main(argv=None) -> None:
     ap.add_argument("--counts", nargs=2, type=int, default=[5, 12], metavar=("FEW", "MANY"))
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
-                    help="with or without the boundaries moved onto creases (default: decompose's, meshes only)")
+                    help="with or without the boundaries moved onto creases (default: decompose's, with)")
     args = ap.parse_args(argv)
     few, many = args.counts
     t0 = time.perf_counter()

@@ -249,11 +249,11 @@ def main(argv=None) -> int:
     ap.add_argument("--hierarchy", action=argparse.BooleanOptionalAction, default=None,
                     help="with or without the hierarchical refinement (Sec. 6.3; default: decompose's, with)")
     ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
-                    help="with or without the boundaries moved onto creases (default: decompose's, meshes only)")
+                    help="with or without the boundaries moved onto creases (default: decompose's, with)")
     args = ap.parse_args(argv)
     options = {k: v for k, v in (("hierarchy", args.hierarchy), ("creases", args.creases)) if v is not None}
     hierarchy = args.hierarchy is not False
-    creases = args.creases if args.creases is not None else args.input == "mesh"
+    creases = args.creases is not False
     if not (args.data / "off").is_dir():
         raise SystemExit(f"psb.py: {args.data} has no off/ folder")
     ids = model_ids(args.data, args.models)

@@ -81,7 +81,7 @@ def main(argv=None) -> int:
         return (name, ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / name), *flags,
                        "--markdown", str(md[name])])
 
-    # decompose's defaults first (the hierarchy, and the crease cuts for meshes), then without them
+    # decompose's defaults first (the hierarchy and the crease cuts), then without them
     jobs = [
         psb("psb"),
         psb("psb_cloud", "--input", "cloud"),

@@ -414,7 +414,7 @@ def main(argv=None) -> None:
     ap.add_argument("--hierarchy", action=argparse.BooleanOptionalAction, default=None,
                     help="decompose with or without the hierarchy (Sec. 6.3; default: decompose's, with)")
     ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
-                    help="with or without the boundaries moved onto creases (default: decompose's, meshes only)")
+                    help="with or without the boundaries moved onto creases (default: decompose's, with)")
     args = ap.parse_args(argv)
     OPTIONS.update({k: v for k, v in (("hierarchy", args.hierarchy), ("creases", args.creases)) if v is not None})
     tokens = [t for m in args.models for t in m.split(",") if t]

@@ -117,7 +117,7 @@ def test_a_cloud_boundary_moves_onto_the_neck_too():
     assert abs(p[cut.ravel(), 0].mean() - 1.0) < 0.07
 
 
-def test_decompose_snaps_meshes_by_default_and_clouds_on_request():
+def test_decompose_snaps_by_default():
     p, f, truth = capsule_chain(3)
     on = decompose(Shape(p, f), n_parts=3, hierarchy=False, rigging=False)
     off = decompose(Shape(p, f), n_parts=3, hierarchy=False, rigging=False, creases=False)
@@ -125,9 +125,8 @@ def test_decompose_snaps_meshes_by_default_and_clouds_on_request():
     assert "creases" in on.timings and "creases" not in off.timings
     assert rand_distance(on.labels, truth) <= rand_distance(off.labels, truth) + 0.005
     assert rand_distance(on.labels, truth) < 0.03
-    # a point cloud takes the same path through estimated normals, when asked
-    assert not decompose(Shape(p), n_parts=3, hierarchy=False, rigging=False).parameters["creases"]
-    cloud = decompose(Shape(p), n_parts=3, hierarchy=False, rigging=False, creases=True)
+    # a point cloud takes the same path through estimated normals
+    cloud = decompose(Shape(p), n_parts=3, hierarchy=False, rigging=False)
     assert "creases" in cloud.timings and rand_distance(cloud.labels, truth) < 0.05
 
 

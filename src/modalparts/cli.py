@@ -70,9 +70,9 @@ def _add_decompose_options(p):
     p.add_argument("--hierarchy", action="store_true", default=True,
                    help="hierarchical refinement, Sec. 6.3 (the default)")
     p.add_argument("--no-hierarchy", dest="hierarchy", action="store_false", help="without it")
-    p.add_argument("--creases", action="store_true", default=None,
+    p.add_argument("--creases", action="store_true", default=True,
                    help="move every part boundary onto the cheapest cut across concave creases nearby (not in the "
-                        "paper; the default for meshes, not for point clouds)")
+                        "paper; the default)")
     p.add_argument("--no-creases", dest="creases", action="store_false", help="without it")
     p.add_argument("--no-rig", dest="rigging", action="store_false",
                    help="skip the weights and skeleton (weights.npy, skeleton.json, rig.glb, skeleton.bvh, rig.txt)")

@@ -18,16 +18,19 @@ normals the raw normals drowned the creases and the cuts wandered (PSB 201
 drifted 0.096 from its clean result with the hierarchy; smoothed, 0.078),
 and the clean models gain a little too.
 
-Opt-in (``decompose(creases=True)``, ``--creases``): on PSB it takes the
-mean 1 - Rand index from 0.160 to 0.120 (0.143 to 0.096 with the
-hierarchy), and with the hierarchy it meets every robustness target that
-the hierarchy meets (``benchmarks/robustness.py --hierarchy --creases``).
-But on point clouds it gains nothing: a cloud's Sec. 6 boundaries sit
-elsewhere and the band often misses the crease (PSB 201 as a cloud 0.158,
-0.154 without creases, against 0.063 for its mesh), so cloud and mesh
-results drift apart by more than the 0.03 that the default keeps. Where a
-part's boundary is no joint (too few parts), its band can hold two creases
-(a thigh's knee and hip) and the choice between them is fragile.
+On by default (``decompose(creases=False)``, ``--no-creases`` turn it
+off): on PSB it takes the mean 1 - Rand index from 0.143 to 0.096 with the
+hierarchy (0.160 to 0.120 without), the models as clouds of their vertices
+from 0.165 to 0.133, and every robustness target stays met
+(``benchmarks/robustness.py``). Clouds gain less: a cloud's Sec. 6
+boundaries often lie farther from the crease than the band reaches (PSB
+201 sampled as a cloud: 0.158, 0.154 without creases, its mesh 0.063), so
+cloud and mesh results drift apart by more than the 0.03 that Sec. 6.2
+alone keeps. Where a part's boundary is no joint (too few parts), its band
+can hold two creases (a thigh's knee and hip) and the choice between them
+is fragile. And the cut goes to the crease, not to a limb's narrowest
+ring: a test's limb star, whose labels cut at the necks just outside the
+body, agrees 0.90 with its labels with creases and 0.99 without.
 """
 
 from __future__ import annotations

@@ -162,7 +162,7 @@ def decompose(
     backend: str = "auto",
     refine: bool = True,
     hierarchy: bool = True,
-    creases: bool | None = None,
+    creases: bool = True,
     cluster_modes: int | None = 20,
     stiffness=None,
     rigging: bool = True,
@@ -200,15 +200,15 @@ def decompose(
         (:func:`modalparts.hierarchy.hierarchical_refinement`). Without it
         the result depends on the initial count (the horse from 5 and from
         12 initial parts: 1 - RI 0.37 apart; with it 0.02).
-    creases : bool or None, default=None
+    creases : bool, default=True
         After Section 6 (with `refine`), move every boundary between two
         parts onto the cheapest cut, across concave creases, within a band
         around it (:func:`modalparts.creases.snap_to_creases`; not in the
         paper). PSB dev 1 - Rand: 0.143 -> 0.096 with `hierarchy` (0.160 ->
-        0.120 without). ``None``: for meshes, not for point clouds, whose
-        cuts it does not improve (their Sec. 6 boundaries often lie too far
-        from the creases, see :mod:`modalparts.creases`; a test's limb star
-        as a cloud falls from 0.99 to 0.90 agreement).
+        0.120 without); the PSB models as clouds of their vertices 0.165 ->
+        0.133. A cloud's Sec. 6 boundaries often lie too far from the
+        creases for the band to reach them, so clouds gain less than
+        meshes (see :mod:`modalparts.creases`).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
@@ -225,8 +225,6 @@ def decompose(
     """
     t_start = time.perf_counter()
     shape = as_shape(shape)
-    if creases is None:
-        creases = shape.is_mesh
     if neighborhood_kind not in KINDS:
         raise InputError(f"unknown neighborhood kind {neighborhood_kind!r}; choose one of {', '.join(KINDS)}")
     # parameters are checked before the expensive stages, not after them
