@@ -199,13 +199,15 @@ def snap_to_creases(points: np.ndarray, labels: np.ndarray, edges: np.ndarray, n
     the old boundary over ``r``) so that equal cuts (a tube of constant
     radius) keep the old place rather than the band's edge.
 
-    Measured on the 9 PSB models (``benchmarks/psb.py --hierarchy
-    --creases``, mean 1 - RI; docs/EXPERIMENTS.md): `band` 0.25 gives 0.099
+    Measured on the 9 PSB models (``benchmarks/psb.py`` with the hierarchy,
+    before the normals were smoothed, mean 1 - RI; docs/EXPERIMENTS.md):
+    `band` 0.25 gives 0.099
     against 0.130, 0.108, 0.102, 0.106 and 0.112 with 0.15, 0.2, 0.3, 0.35
     and 0.5; `convex` 0.05-0.3 made no difference; a `tie` of 0.25, 0.5 and 1
     gave 0.103, 0.110 and 0.115 (the creases people cut at are often far
-    from where Sec. 6 put the boundary); smoothing the normals over 1-4% of
-    the diagonal first gave 0.101-0.140.
+    from where Sec. 6 put the boundary); smoothing the normals themselves
+    over 1-4% of the diagonal first gave 0.101-0.140 (smoothing the surface,
+    :func:`crease_normals`, gives 0.096).
     """
     labels = np.asarray(labels, np.int64).copy()
     edges = np.asarray(edges, np.int64).reshape(-1, 2)
