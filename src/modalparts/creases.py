@@ -42,6 +42,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from .clustering import label_pairs
+from .shape import vertex_normals
 
 __all__ = ["cloud_normals", "crease_normals", "edge_capacities", "snap_to_creases", "taubin_smooth"]
 
@@ -138,13 +139,15 @@ def taubin_smooth(points: np.ndarray, edges: np.ndarray, iterations: int, *, lam
     (a limb's crease with the body) stay, and unlike plain Laplacian
     smoothing the surface does not shrink (Taubin 1995, "A signal processing
     approach to fair surface design")."""
+    x = np.array(points, dtype=np.float64)
+    if iterations <= 0:
+        return x
     n = len(points)
     A = sp.coo_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
                       shape=(n, n)).tocsr()
     A.data[:] = 1.0
     deg = np.asarray(A.sum(axis=1)).ravel()
     P = (sp.diags(1.0 / np.maximum(deg, 1.0)) @ A).tocsr()
-    x = np.array(points, dtype=np.float64)
     for _ in range(int(iterations)):
         x += lamb * (P @ x - x)
         x += mu * (P @ x - x)
@@ -172,13 +175,11 @@ def crease_normals(points: np.ndarray, edges: np.ndarray, faces: np.ndarray | No
     if faces is None:
         return cloud_normals(x, edges)
     f = np.asarray(faces, dtype=np.int64)
-    fn = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
-    if reference is not None:
-        side = np.einsum("ij,ij->i", fn, reference[f].sum(axis=1))
-        fn *= np.where(side < 0, -1.0, 1.0)[:, None]
-    nrm = np.stack([np.bincount(f.ravel(), np.repeat(fn[:, c], 3), len(x)) for c in range(3)], axis=1)
-    length = np.linalg.norm(nrm, axis=1, keepdims=True)
-    return np.divide(nrm, length, out=np.zeros_like(nrm), where=length > 0)
+    if reference is not None:  # a face whose normal disagrees with its corners' is turned over
+        fn = np.cross(x[f[:, 1]] - x[f[:, 0]], x[f[:, 2]] - x[f[:, 0]])
+        flip = np.einsum("ij,ij->i", fn, reference[f].sum(axis=1)) < 0
+        f = np.where(flip[:, None], f[:, [0, 2, 1]], f)
+    return vertex_normals(x, f, missing=0.0)
 
 
 def snap_to_creases(points: np.ndarray, labels: np.ndarray, edges: np.ndarray, normals: np.ndarray, *,
