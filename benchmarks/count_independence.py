@@ -25,6 +25,8 @@ from pathlib import Path
 import modalparts as mp
 from modalparts.metrics import rand_distance
 
+from options import add_flags, given
+
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 TARGET = 0.05
 
@@ -48,9 +50,9 @@ def main(argv=None) -> None:
     ap.add_argument("--models", nargs="+", default=["horse", "1"])
     ap.add_argument("--counts", nargs=2, type=int, default=[5, 12], metavar=("FEW", "MANY"))
     ap.add_argument("--markdown", type=Path, default=None)
-    ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
-                    help="with or without the boundaries moved onto creases (default: decompose's, with)")
+    add_flags(ap, ["creases"])  # the hierarchy runs both ways
     args = ap.parse_args(argv)
+    opts = given(args, ["creases"])
     few, many = args.counts
     t0 = time.perf_counter()
     lines = [f"| model | hierarchy | 1 - RI final ({few} vs {many}) | 1 - RI initial | parts from {few} | "
@@ -67,7 +69,6 @@ def main(argv=None) -> None:
             decs = []
             for n in (few, many):
                 say(f"[{name}] hierarchy={hierarchy} n_parts={n} ...")
-                opts = {} if args.creases is None else {"creases": args.creases}
                 dec = mp.decompose(shape, n_parts=n, rng=0, refine=True, hierarchy=hierarchy, rigging=False, **opts)
                 say(f"[{name}]   -> {dec.n_parts} parts, {dec.timings['total']:.1f} s")
                 decs.append(dec)

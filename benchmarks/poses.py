@@ -16,6 +16,8 @@ import numpy as np
 import modalparts as mp
 from modalparts.metrics import rand_distance
 
+from options import add_flags, given
+
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
@@ -23,10 +25,9 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--no-refine", dest="refine", action="store_false")
-    ap.add_argument("--hierarchy", action=argparse.BooleanOptionalAction, default=None)
-    ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None)
+    add_flags(ap)
     args = ap.parse_args()
-    opts = {k: v for k, v in (("hierarchy", args.hierarchy), ("creases", args.creases)) if v is not None}
+    opts = given(args)
     files = sorted((args.data / "poses" / "horse").glob("*.obj"), key=lambda p: int(p.stem))
     runs = [mp.decompose(mp.load(f), refine=args.refine, rigging=False, **opts) for f in files]
     n = len(runs)

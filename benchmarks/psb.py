@@ -35,6 +35,8 @@ from modalparts.export import write_seg
 from modalparts.metrics import evaluate, leave_one_out
 from modalparts.pipeline import face_labels_from_vertices
 
+from options import add_flags, given
+
 # PSB 1.0 README: 19 categories of 20 consecutive ids (261-280, Spring, excluded from its study)
 CATEGORIES = ("Human", "Cup", "Glasses", "Airplane", "Ant", "Chair", "Octopus", "Table", "Teddy", "Hand", "Plier",
               "Fish", "Bird", "Spring", "Armadillo", "Bust", "Mech", "Bearing", "Vase", "Fourleg")
@@ -246,12 +248,9 @@ def main(argv=None) -> int:
     ap.add_argument("--markdown", type=Path, metavar="PATH", help="also write the tables to this Markdown file")
     ap.add_argument("--input", choices=("mesh", "cloud"), default="mesh",
                     help="decompose the mesh, or its vertices alone as a point cloud (faces labelled from them)")
-    ap.add_argument("--hierarchy", action=argparse.BooleanOptionalAction, default=None,
-                    help="with or without the hierarchical refinement (Sec. 6.3; default: decompose's, with)")
-    ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
-                    help="with or without the boundaries moved onto creases (default: decompose's, with)")
+    add_flags(ap)
     args = ap.parse_args(argv)
-    options = {k: v for k, v in (("hierarchy", args.hierarchy), ("creases", args.creases)) if v is not None}
+    options = given(args)
     hierarchy = args.hierarchy is not False
     creases = args.creases is not False
     if not (args.data / "off").is_dir():

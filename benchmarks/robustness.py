@@ -67,6 +67,8 @@ from modalparts.metrics import rand_distance  # noqa: E402
 from modalparts.pipeline import face_labels_from_vertices  # noqa: E402
 from modalparts.render import draw_shape, view_frame  # noqa: E402
 
+from options import add_flags, given  # noqa: E402
+
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 DEFAULT_MODELS = ("horse", "1", "81", "201")
 PERTURBATIONS = ("noise-0.5", "noise-1", "noise-2", "holes", "resample", "remesh", "rigid", "pose", "cloud",
@@ -411,12 +413,9 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench-out"))
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--hierarchy", action=argparse.BooleanOptionalAction, default=None,
-                    help="decompose with or without the hierarchy (Sec. 6.3; default: decompose's, with)")
-    ap.add_argument("--creases", action=argparse.BooleanOptionalAction, default=None,
-                    help="with or without the boundaries moved onto creases (default: decompose's, with)")
+    add_flags(ap)
     args = ap.parse_args(argv)
-    OPTIONS.update({k: v for k, v in (("hierarchy", args.hierarchy), ("creases", args.creases)) if v is not None})
+    OPTIONS.update(given(args))
     tokens = [t for m in args.models for t in m.split(",") if t]
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
