@@ -4,13 +4,13 @@
 
 Runs, each in its own process, and collects their Markdown (pictures go to docs/results/):
 - ``psb.py``: the Princeton benchmark's four measures on psb-dev, ours and the humans' (mesh input),
-  then the same with each model's vertices as a point cloud, then with the hierarchy (``--hierarchy``),
-  with the boundaries on creases (``--creases``) and with both;
+  with decompose's defaults (the hierarchy and the crease cuts), then the same with each model's
+  vertices as a point cloud, then without both, without the creases and without the hierarchy;
 - ``counts.py``: the automatic part count on synthetic shapes of known count;
-- ``robustness.py``: the perturbations of the paper's Fig. 7 and more, against the clean result, by default,
-  with ``--hierarchy`` and with ``--hierarchy --creases``;
-- ``count_independence.py``: final decompositions from 5 and 12 initial parts;
-- ``poses.py``: the horse's 10 poses against each other, without and with the hierarchy;
+- ``robustness.py``: the perturbations of the paper's Fig. 7 and more, against the clean result, with the
+  defaults, without both (``--no-hierarchy --no-creases``) and without the creases;
+- ``count_independence.py``: final decompositions from 5 and 12 initial parts, without and with the hierarchy;
+- ``poses.py``: the horse's 10 poses against each other, with the defaults and without both;
 - ``rigs.py``: our rig against the artist rigs (cow, cheburashka);
 - ``core.py speed``: time and memory at scan scale.
 The page starts with the command, the date and the machine.
