@@ -64,8 +64,9 @@ class Clustering:
 
 
 def _edge_list(graph: sp.spmatrix):
-    g = sp.coo_matrix(graph)
-    return g.row.astype(np.int64), g.col.astype(np.int64)
+    """The stored entries of `graph` as ``(rows, cols)``, row by row."""
+    g = graph if sp.isspmatrix_csr(graph) else sp.csr_matrix(graph)
+    return np.repeat(np.arange(g.shape[0], dtype=np.int64), np.diff(g.indptr)), g.indices.astype(np.int64)
 
 
 def label_pairs(labels: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -148,18 +149,21 @@ def connected_assign(costs: np.ndarray, seeds: np.ndarray, graph: sp.csr_matrix,
     if allowed is not None:
         lab[~allowed] = -1
     lab[seeds] = np.arange(J)
-    rows, cols = _edge_list(graph)
+    rows, cols = _edge_list(graph)  # row by row, so the edges kept below are a CSR matrix as they are
     same = (lab[rows] == lab[cols]) & (lab[rows] >= 0)
-    g = sp.csr_matrix((np.ones(int(same.sum())), (rows[same], cols[same])), shape=(n, n))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[same], minlength=n))])
+    g = sp.csr_matrix((np.ones(int(indptr[-1])), cols[same], indptr), shape=(n, n))
     _, comp = csgraph.connected_components(g, directed=False)
     good = np.zeros(comp.max() + 1, bool)
     good[comp[seeds]] = True
     ok = good[comp] & (lab >= 0)
     todo = (~ok) & (lab >= 0) if allowed is None else (~ok) & allowed
     lab[~ok] = -1
+    out = np.flatnonzero(todo[rows])  # the edges that can still carry a label, shrinking ring by ring
     while todo.any():
-        e = todo[rows] & (lab[cols] >= 0)
-        if not e.any():
+        out = out[todo[rows[out]]]
+        e = out[lab[cols[out]] >= 0]
+        if not len(e):
             break  # unreachable from any seed: left unassigned
         i, part = rows[e], lab[cols[e]]
         c = costs[i, part]
