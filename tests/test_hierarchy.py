@@ -95,3 +95,21 @@ def test_hierarchy_keeps_capsules_whole_and_cuts_the_joints():
     assert dec.n_parts == 4 and agreement(dec.labels, lab) >= 0.95
     tree = dec.hierarchy
     assert all(n["depth"] == 0 for n in tree)  # no part was split
+
+
+def test_softest_participation_is_that_of_the_first_nonrigid_local_field():
+    from modalparts.articulation import participation
+    from modalparts.energy import arap_operators
+    from modalparts.hierarchy import nonrigid_fields, softest_participation
+    from modalparts.local_modes import part_forms
+    from modalparts.neighborhood import neighborhood
+
+    p, f, lab = capsule_chain(3, n_around=10, per_length=12)
+    ops = arap_operators(p, neighborhood(p, f))
+    U = np.linalg.qr(np.random.default_rng(0).normal(size=(3 * len(p), 12)))[0]
+    A, S = part_forms(ops, U, lab, 3)
+    region = lab <= 1
+    lf = nonrigid_fields(ops, p, U, region, A[0] + A[1], S[0] + S[1], n_fields=8)
+    share = softest_participation(ops, p, U, region, A[0] + A[1], S[0] + S[1], n_fields=8)
+    assert np.isclose(share, participation(lf.rigidity[region, :1])[0], rtol=1e-9)
+    assert 0.0 < share <= 1.0

@@ -67,3 +67,24 @@ def test_update_forms_matches_a_fresh_computation():
     A3, S3 = part_forms(ops, U, new, 4)
     np.testing.assert_allclose(A2, A3, atol=1e-10 * np.abs(A3).max())
     np.testing.assert_allclose(S2, S3, atol=1e-10 * np.abs(S3).max())
+
+
+def test_region_fields_cover_the_region_and_its_neighbours_only():
+    from modalparts.local_modes import reduced_eigenproblem, region_fields
+
+    p, ops, U, lab = _setup()
+    A, S = part_forms(ops, U, lab, 3)
+    region = lab == 1
+    kappa, X = reduced_eigenproblem(A[1], S[1])
+    Z = region_fields(ops, U, region, X).reshape(len(p), 3, -1)
+    full = (U @ X).reshape(len(p), 3, -1)
+    reach = region.copy()
+    reach[ops.cols[region[ops.rows]]] = True
+    assert reach.sum() > region.sum()  # the one-ring outside the region is kept
+    np.testing.assert_allclose(Z[reach], full[reach], rtol=1e-12, atol=1e-14)
+    assert not Z[~reach].any()
+    # what the fields' rigidity on the region reads is unchanged
+    np.testing.assert_allclose(local_rigidity(ops, Z.reshape(3 * len(p), -1), mask=region)[region],
+                               local_rigidity(ops, full.reshape(3 * len(p), -1), mask=region)[region], rtol=1e-9)
+    # the eigenvalues alone are the same
+    np.testing.assert_allclose(reduced_eigenproblem(A[1], S[1], vectors=False), kappa, rtol=1e-10)

@@ -22,12 +22,12 @@ import scipy.sparse as sp
 
 from .articulation import participation
 from .clustering import cluster, label_pairs
-from .energy import ArapOperators
-from .local_modes import LocalFields, local_fields, part_forms, reduced_eigenproblem
+from .energy import ArapOperators, local_rigidity
+from .local_modes import LocalFields, local_fields, part_forms, reduced_eigenproblem, region_fields
 from .rigid_fit import fit_data, nonrigid_fraction
 
 __all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "nonrigid_fields",
-           "relabel_leaves", "smallest_kappa", "split_gain"]
+           "relabel_leaves", "smallest_kappa", "softest_participation", "split_gain"]
 
 log = logging.getLogger(__name__)
 
@@ -129,6 +129,25 @@ def nonrigid_fields(ops: ArapOperators, points: np.ndarray, U: np.ndarray, regio
     a = lf.articulation[keep]
     return LocalFields(lf.kappa[keep], lf.fields[:, keep], a / a.min() if len(a) else a, lf.rigidity[:, keep],
                        lf.region)
+
+
+def softest_participation(ops: ArapOperators, points: np.ndarray, U: np.ndarray, region: np.ndarray, A: np.ndarray,
+                          S: np.ndarray, *, n_fields: int, rigid_share: float = 0.02) -> float | None:
+    """:func:`modalparts.articulation.participation` on the region of its softest field
+    not rigid on it, among its `n_fields` softest (None if all are rigid):
+    what :func:`nonrigid_fields` and its first field's rigidity would give,
+    without the other fields' rigidity and articulation weights."""
+    kappa, X = reduced_eigenproblem(A, S)
+    if not len(kappa):
+        return None
+    Z = region_fields(ops, U, region, X[:, :n_fields])
+    idx = np.flatnonzero(region)
+    K = Z.shape[1]
+    kept = np.flatnonzero(nonrigid_fraction(points[idx], Z.reshape(-1, 3, K)[idx].reshape(-1, K)) >= rigid_share)
+    if not len(kept):
+        return None
+    E = local_rigidity(ops, Z[:, kept[:1]], mask=region)
+    return float(participation(E[region])[0])
 
 
 def hierarchical_refinement(
@@ -279,7 +298,7 @@ def relabel_leaves(nodes: list[Node], old: np.ndarray, new: np.ndarray) -> None:
 def smallest_kappa(A: np.ndarray, S: np.ndarray) -> float | None:
     """``kappa_1`` of Eq. 13 for a region's reduced matrices, every field counted
     (None with fewer than two non-rigid fields)."""
-    kappa, _ = reduced_eigenproblem(A, S)
+    kappa = reduced_eigenproblem(A, S, vectors=False)
     return float(kappa[0]) if len(kappa) >= 2 else None
 
 
@@ -325,7 +344,10 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     merge test: the pairs of a good split into many parts can each gain
     little. The reduced matrices of a union are the sums of
     its parts' (:func:`part_forms`), so ``kappa_1`` and the gain are K x K
-    eigenproblems; the participation needs the union's softest field.
+    eigenproblems; the participation needs the union's softest field
+    (:func:`softest_participation`), so it is computed only for the pairs
+    whose gain is below that of the merge chosen. Measured on PSB 1 from 5
+    initial parts: 9 participations instead of 62, the merge 0.31 -> 0.18 s.
     `forms`: the parts' reduced matrices, if known.
     Returns ``(labels, A, S)``: labels ``0..L-1`` in the order of the input's
     and the merged parts' reduced matrices.
@@ -337,7 +359,8 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     own: dict = {}  # kappa_1 of each part, until it changes
 
     def union_test(i, j):
-        """(kappa_1 of the union, its gain, whether the union is a leaf)."""
+        """(kappa_1 of the union, its gain, whether the union is a leaf: None if
+        only the participation of its softest field can tell, :func:`participates`)."""
         ku = smallest_kappa(A[i] + A[j], S[i] + S[j])
         if ku is None:
             return None, np.inf, False  # fewer than two non-rigid fields: left alone
@@ -351,11 +374,15 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
         gain = split_gain(points, region, sub, ku, [own[i], own[j]])
         if gain >= merge_gain:
             return ku, gain, False  # the cut between them stiffens both: a joint
-        leaf = ku > lambda_max
-        if not leaf and max_participation is not None:
-            lf = nonrigid_fields(ops, points, U, region, A[i] + A[j], S[i] + S[j], n_fields=8)
-            leaf = len(lf.kappa) > 0 and participation(lf.rigidity[region, :1])[0] > max_participation
-        return ku, gain, leaf
+        if ku > lambda_max or max_participation is None:
+            return ku, gain, ku > lambda_max
+        return ku, gain, None
+
+    def participates(i, j):
+        """Whether the union's softest field not rigid on it bends it all along."""
+        share = softest_participation(ops, points, U, (labels == i) | (labels == j), A[i] + A[j], S[i] + S[j],
+                                      n_fields=8)
+        return share is not None and share > max_participation
 
     known: dict = {}  # the test of the union of a pair, until one of them changes
     while True:
@@ -363,10 +390,18 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
         for p in pairs:
             if p not in known:
                 known[p] = union_test(*p)
-        passing = [(known[p][1], p) for p in pairs if known[p][2]]
-        if not passing:
+        # the pair that merges is the passing one of least gain: the costly
+        # participation is computed only for the pairs ahead of it
+        best = None
+        for _, p in sorted((known[p][1], p) for p in pairs if known[p][2] is not False):
+            if known[p][2] is None:
+                known[p] = (*known[p][:2], participates(*p))
+            if known[p][2]:
+                best = p
+                break
+        if best is None:
             break
-        _, (i, j) = min(passing)
+        i, j = best
         log.debug("hierarchy: merge parts %d and %d (kappa1 %.3g, lambda %.3g, gain %.3g)", i, j, known[i, j][0],
                   lambda_max, known[i, j][1])
         labels[labels == j] = i

@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from .articulation import articulation
 from .energy import ArapOperators
 
-__all__ = ["LocalFields", "part_forms", "update_forms", "reduced_eigenproblem", "local_fields"]
+__all__ = ["LocalFields", "part_forms", "update_forms", "reduced_eigenproblem", "local_fields", "region_fields"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,7 +41,8 @@ class LocalFields:
     Attributes
     ----------
     kappa : (M,) float64   generalized eigenvalues, ascending (``kappa_1`` first)
-    fields : (3N, M) float64   ``z_k = U x_k``, unit norm on the region
+    fields : (3N, M) float64   ``z_k = U x_k``, unit norm on the region; 0 beyond the
+        region's neighbours (:func:`region_fields`)
     articulation : (M,) float64   Eq. 10 weights computed on the region only
     rigidity : (N, M) float64   Eq. 8 errors of the fields
     region : (N,) bool
@@ -134,15 +135,18 @@ def update_forms(ops: ArapOperators, U: np.ndarray, A: np.ndarray, S: np.ndarray
     return A2, S2
 
 
-def reduced_eigenproblem(A: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def reduced_eigenproblem(A: np.ndarray, S: np.ndarray, *, vectors: bool = True):
     """Eq. 13 in the span of the modes: ``(kappa, X)`` with ``A X = S X diag(kappa)``,
     ascending, on the range of `S`, without the fields rigid on the region
-    (the choices of the module docstring)."""
+    (the choices of the module docstring). Without `vectors`, ``kappa`` only."""
     A = 0.5 * (A + A.T)
     S = 0.5 * (S + S.T)
     b, V = np.linalg.eigh(S)
     keep = b > 1e-10 * max(b[-1], 1e-300)
     T = V[:, keep] / np.sqrt(b[keep])
+    if not vectors:
+        kappa = sla.eigh(T.T @ A @ T, eigvals_only=True)
+        return kappa[kappa > 1e-6 * max(abs(kappa).max(), 1e-300)]
     kappa, Y = sla.eigh(T.T @ A @ T)
     X = T @ Y
     ok = kappa > 1e-6 * max(abs(kappa).max(), 1e-300)
@@ -178,8 +182,24 @@ def local_fields(
     kappa, X = reduced_eigenproblem(A, S)
     if n_fields is not None:
         kappa, X = kappa[:n_fields], X[:, :n_fields]
-    Z = U @ X
+    region = np.asarray(region, bool)
+    Z = region_fields(ops, U, region, X)
     if not with_articulation:
         return LocalFields(kappa, Z, np.ones(len(kappa)), None, np.asarray(region, bool))
     a, E = articulation(ops, Z, mask=region)
-    return LocalFields(kappa, Z, a, E, np.asarray(region, bool))
+    return LocalFields(kappa, Z, a, E, region)
+
+
+def region_fields(ops: ArapOperators, U: np.ndarray, region: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``U X`` on the points of `region` and their neighbours (what the fields'
+    fits and local rigidity there read), 0 elsewhere: the cost follows the
+    region's size, not the shape's."""
+    reach = region.copy()
+    reach[ops.cols[region[ops.rows]]] = True
+    if reach.all():
+        return U @ X
+    n, M = ops.n, X.shape[1]
+    idx = np.flatnonzero(reach)
+    Z = np.zeros((n, 3, M))
+    Z[idx] = (U.reshape(n, 3, -1)[idx].reshape(3 * len(idx), -1) @ X).reshape(-1, 3, M)
+    return Z.reshape(3 * n, M)
