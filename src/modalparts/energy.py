@@ -158,7 +158,8 @@ def arap_energy(points: np.ndarray, W: sp.spmatrix, u: np.ndarray) -> float:
     return float(local_rigidity(arap_operators(points, W), np.asarray(u).reshape(-1, 1)).sum())
 
 
-def local_rigidity(ops: ArapOperators, U: np.ndarray, *, chunk: int = 16, mask: np.ndarray | None = None) -> np.ndarray:
+def local_rigidity(ops: ArapOperators, U: np.ndarray, *, chunk: int | None = None,
+                   mask: np.ndarray | None = None) -> np.ndarray:
     """Local rigidity errors E_i(u) (Eq. 8) for each column of `U`.
 
     ``E_i(u) = min_c sum_j w_ij |c x d_ij - u_i + u_j|^2``: point i's share of
@@ -191,12 +192,15 @@ def local_rigidity(ops: ArapOperators, U: np.ndarray, *, chunk: int = 16, mask: 
         edges = np.flatnonzero(np.asarray(mask, bool)[ops.rows])
         scatter, G = ops.scatter[pts][:, edges], ops.G[rows3]
     rows, cols, Cp = ops.rows[edges], ops.cols[edges], ops.Cpinv[pts]
+    if chunk is None:  # per-edge arrays of at most ~50 MB
+        chunk = int(np.clip(6_000_000 // max(3 * len(rows), 1), 16, 64))
+    # b_i^T C_i^+ b_i: one batched 3x3 product for every field at once
+    b = (G @ U).reshape(len(pts), 3, K)
+    second = (np.matmul(Cp, b) * b).sum(axis=1)
     out = np.zeros((n, K))
     for k0 in range(0, K, chunk):
         Uk = U[:, k0 : k0 + chunk].reshape(n, 3, -1)
         delta = Uk[rows] - Uk[cols]  # (m, 3, k)
         first = scatter @ np.einsum("mak,mak->mk", delta, delta)
-        b = (G @ U[:, k0 : k0 + chunk]).reshape(len(pts), 3, -1)
-        second = np.einsum("nak,nab,nbk->nk", b, Cp, b)
-        out[pts, k0 : k0 + chunk] = np.maximum(first - second, 0.0)
+        out[pts, k0 : k0 + chunk] = np.maximum(first - second[:, k0 : k0 + chunk], 0.0)
     return out
