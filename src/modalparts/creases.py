@@ -22,11 +22,11 @@ On by default (``decompose(creases=False)``, ``--no-creases`` turn it
 off): on PSB it takes the mean 1 - Rand index from 0.143 to 0.096 with the
 hierarchy (0.160 to 0.120 without), the models as clouds of their vertices
 from 0.165 to 0.133, and every robustness target stays met
-(``benchmarks/robustness.py``). Clouds gain less: a cloud's Sec. 6
-boundaries often lie farther from the crease than the band reaches (PSB
-201 sampled as a cloud: 0.158, 0.154 without creases, its mesh 0.063), so
-cloud and mesh results drift apart by more than the 0.03 that Sec. 6.2
-alone keeps. Where a part's boundary is no joint (too few parts), its band
+(``benchmarks/robustness.py``). A cloud's Sec. 6 boundaries lie farther
+from the crease, and its band is wider (0.3 against 0.25,
+:func:`modalparts.pipeline._crease_band`): with a mesh's band, PSB 201
+sampled as a cloud scored 0.158 (0.154 without creases, its mesh 0.063);
+with 0.3 it scores 0.058. Where a part's boundary is no joint (too few parts), its band
 can hold two creases (a thigh's knee and hip) and the choice between them
 is fragile. And the cut goes to the crease, not to a limb's narrowest
 ring: a test's limb star, whose labels cut at the necks just outside the

@@ -94,6 +94,23 @@ def _crease_graph(input_points, input_faces, points, faces, vertex_map, W, subsa
     return edges, crease_normals(points, edges, iterations=0)
 
 
+def _crease_band(input_faces, faces) -> float:
+    """The band of :func:`modalparts.creases.snap_to_creases`: 0.25 of the smaller
+    part's extent for a mesh, 0.3 for a cloud (where :func:`_crease_graph` cuts
+    along the neighbourhood graph).
+
+    A cloud's neighbourhood graph is wider than a mesh's one-ring (about 12
+    neighbours against 6), and its joints bend over a wider zone. Its Sec. 6
+    boundaries then lie farther out along a limb than the mesh's, beyond the
+    crease that a quarter of the extent reaches. Measured: PSB 1, 81 and 201
+    sampled as clouds against the humans 0.118 / 0.038 / 0.158 with 0.25,
+    0.121 / 0.038 / 0.058 with 0.3 (their meshes 0.080 / 0.032 / 0.063), so
+    the cloud/mesh gap went from +0.046 to +0.014; 0.35 and 0.4 gave +0.018
+    and +0.021. The 9 PSB models as clouds of their vertices: 0.134 -> 0.132.
+    The mesh's 0.25 comes from the scan in snap_to_creases."""
+    return 0.25 if input_faces is not None and faces is not None else 0.3
+
+
 def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarray, input_points: np.ndarray,
           subsampled: bool) -> np.ndarray:
     """Skin weights per input vertex, float32 rows summing to 1: its analysis
@@ -330,7 +347,8 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         t = time.perf_counter()
         before = point_labels
         point_labels = snap_to_creases(prep.points, point_labels, *_crease_graph(
-            shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W, prep.subsampled))
+            shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W, prep.subsampled),
+            band=_crease_band(shape.faces, prep.faces))
         point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
         if nodes is not None:
             relabel_leaves(nodes, before, point_labels)
@@ -402,7 +420,8 @@ def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max
         # the new boundaries, like the saved ones, onto the creases nearby
         graph = _crease_graph(state["input_points"], state["input_faces"], points, state.get("faces"),
                               state["vertex_map"], W, bool(state["subsampled"]))
-        moved = snap_to_creases(points, labels, *graph, only=new_ids)
+        moved = snap_to_creases(points, labels, *graph, only=new_ids,
+                                band=_crease_band(state["input_faces"], state.get("faces")))
         if all((moved == p).any() for p in new_ids):
             labels = moved
     return labels, {"part": int(part), "new_parts": new_ids, "kappa1": kappa1}
