@@ -12,7 +12,8 @@ decompositions over the input vertices (``modalparts.metrics.rand_distance``; ta
 the same for the initial decompositions of Sec. 5 on the analysis points (for scale), the part counts,
 and the seconds of the modal analysis against boundary optimization plus hierarchy (issue 3's speed
 target: the latter no longer than the former). The modal analysis is the paper's ``t_g`` (Table 1, "global
-typical vector fields"): the Hessian's assembly plus its eigenmodes, ``timings["hessian"] + timings["modes"]``.
+typical vector fields"): the Hessian's assembly plus its eigenmodes, ``timings["hessian"] + timings["modes"]``;
+the eigenmodes alone are shown too.
 """
 
 from __future__ import annotations
@@ -57,9 +58,9 @@ def main(argv=None) -> None:
     few, many = args.counts
     t0 = time.perf_counter()
     lines = [f"| model | hierarchy | 1 - RI final ({few} vs {many}) | 1 - RI initial | parts from {few} | "
-             f"parts from {many} | modal analysis s ({few} / {many}) | boundary + hierarchy s ({few} / {many}) | "
+             f"parts from {many} | modes s ({few} / {many}) | Hessian + modes s ({few} / {many}) | boundary + hierarchy s ({few} / {many}) | "
              f"total s ({few} / {many}) | <= {TARGET:g} |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     results = []
     for token in (t for m in args.models for t in m.split(",") if t):
         name, path = model_path(args.data, token)
@@ -78,20 +79,22 @@ def main(argv=None) -> None:
             initial = rand_distance(a.clustering.labels, b.clustering.labels)
             late = [d.timings.get("boundary", 0.0) + d.timings.get("hierarchy", 0.0) for d in decs]
             modal = [d.timings["hessian"] + d.timings["modes"] for d in decs]  # the paper's t_g
-            results.append((name, hierarchy, final, late, modal))
+            results.append((name, hierarchy, final, late, modal, [d.timings["modes"] for d in decs]))
             lines.append(
                 f"| {name} | {'yes' if hierarchy else 'no'} | {final:.3f} | {initial:.3f} | {a.n_parts} | "
-                f"{b.n_parts} | {modal[0]:.2f} / {modal[1]:.2f} | "
+                f"{b.n_parts} | {a.timings['modes']:.2f} / {b.timings['modes']:.2f} | {modal[0]:.2f} / {modal[1]:.2f} | "
                 f"{late[0]:.2f} / {late[1]:.2f} | {a.timings['total']:.1f} / {b.timings['total']:.1f} | "
                 f"{'yes' if final <= TARGET else '**no**'} |")
     lines += ["", f"Targets (issue 3): final 1 - RI between {few} and {many} initial parts <= {TARGET:g}; "
               "boundary + hierarchy no slower than the modal analysis (Hessian + modes):", ""]
-    for name, hierarchy, final, late, modal in results:
+    for name, hierarchy, final, late, modal, modes in results:
         speed = all(t <= m for t, m in zip(late, modal, strict=True))
+        alone = all(t <= m for t, m in zip(late, modes, strict=True))
         lines.append(f"- {name}, hierarchy={'yes' if hierarchy else 'no'}: 1 - RI {final:.3f} "
                      f"({'met' if final <= TARGET else '**not met**'}); boundary + hierarchy "
                      f"{late[0]:.2f} / {late[1]:.2f} s vs modal analysis {modal[0]:.2f} / {modal[1]:.2f} s "
-                     f"({'met' if speed else '**not met**'})")
+                     f"({'met' if speed else '**not met**'}; against the eigenmodes alone, {modes[0]:.2f} / "
+                     f"{modes[1]:.2f} s: {'also met' if alone else '**not met**'})")
     print("\n".join(lines))
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
     if args.markdown:

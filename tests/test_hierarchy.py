@@ -99,17 +99,27 @@ def test_hierarchy_keeps_capsules_whole_and_cuts_the_joints():
 
 def test_softest_participation_is_that_of_the_first_nonrigid_local_field():
     from modalparts.articulation import participation
-    from modalparts.energy import arap_operators
+    from modalparts.energy import arap_operators, local_rigidity
     from modalparts.hierarchy import nonrigid_fields, softest_participation
-    from modalparts.local_modes import part_forms
+    from modalparts.local_modes import local_fields, part_forms
     from modalparts.neighborhood import neighborhood
 
     p, f, lab = capsule_chain(3, n_around=10, per_length=12)
     ops = arap_operators(p, neighborhood(p, f))
-    U = np.linalg.qr(np.random.default_rng(0).normal(size=(3 * len(p), 12)))[0]
-    A, S = part_forms(ops, U, lab, 3)
     region = lab <= 1
+    # a field that moves the region rigidly and deforms only the edges leaving it: its energy
+    # on the region is tiny, so it is the region's softest field, and it must be skipped
+    shift = np.zeros((len(p), 3))
+    shift[region, 0] = 1.0
+    rng = np.random.default_rng(0)
+    U = np.linalg.qr(np.column_stack([shift.ravel(), rng.normal(size=(3 * len(p), 11))]))[0]
+    A, S = part_forms(ops, U, lab, 3)
+    raw = local_fields(ops, U, region, A[0] + A[1], S[0] + S[1], n_fields=8)
     lf = nonrigid_fields(ops, p, U, region, A[0] + A[1], S[0] + S[1], n_fields=8)
+    assert len(lf.kappa) < len(raw.kappa)  # the rigid field was dropped
     share = softest_participation(ops, p, U, region, A[0] + A[1], S[0] + S[1], n_fields=8)
     assert np.isclose(share, participation(lf.rigidity[region, :1])[0], rtol=1e-9)
-    assert 0.0 < share <= 1.0
+    first = participation(local_rigidity(ops, raw.fields[:, :1], mask=region)[region])[0]
+    assert not np.isclose(share, first)  # not the softest field's, which is rigid on the region
+    # every field rigid on the region: nothing to measure
+    assert softest_participation(ops, p, U, region, A[0] + A[1], S[0] + S[1], n_fields=8, rigid_share=1.1) is None

@@ -74,17 +74,22 @@ def test_region_fields_cover_the_region_and_its_neighbours_only():
 
     p, ops, U, lab = _setup()
     A, S = part_forms(ops, U, lab, 3)
-    region = lab == 1
-    kappa, X = reduced_eigenproblem(A[1], S[1])
-    Z = region_fields(ops, U, region, X).reshape(len(p), 3, -1)
-    full = (U @ X).reshape(len(p), 3, -1)
-    reach = region.copy()
-    reach[ops.cols[region[ops.rows]]] = True
-    assert reach.sum() > region.sum()  # the one-ring outside the region is kept
-    np.testing.assert_allclose(Z[reach], full[reach], rtol=1e-12, atol=1e-14)
-    assert not Z[~reach].any()
-    # what the fields' rigidity on the region reads is unchanged
-    np.testing.assert_allclose(local_rigidity(ops, Z.reshape(3 * len(p), -1), mask=region)[region],
-                               local_rigidity(ops, full.reshape(3 * len(p), -1), mask=region)[region], rtol=1e-9)
-    # the eigenvalues alone are the same
-    np.testing.assert_allclose(reduced_eigenproblem(A[1], S[1], vectors=False), kappa, rtol=1e-10)
+    for region, parts in ((lab == 1, [1]), (lab <= 1, [0, 1])):  # a third of the shape, two thirds
+        kappa, X = reduced_eigenproblem(A[parts].sum(0), S[parts].sum(0))
+        Z = region_fields(ops, U, region, X).reshape(len(p), 3, -1)
+        full = (U @ X).reshape(len(p), 3, -1)
+        reach = region.copy()
+        reach[ops.cols[region[ops.rows]]] = True
+        assert region.sum() < reach.sum() < len(p)  # the one-ring outside the region is kept
+        np.testing.assert_allclose(Z[reach], full[reach], rtol=1e-12, atol=1e-14)
+        assert not Z[~reach].any()
+        # what the fields' rigidity on the region reads is unchanged
+        np.testing.assert_allclose(local_rigidity(ops, Z.reshape(3 * len(p), -1), mask=region)[region],
+                                   local_rigidity(ops, full.reshape(3 * len(p), -1), mask=region)[region],
+                                   rtol=1e-9)
+        # the eigenvalues alone are the same
+        np.testing.assert_allclose(reduced_eigenproblem(A[parts].sum(0), S[parts].sum(0), vectors=False), kappa,
+                                   rtol=1e-10)
+        # the fields everywhere, when asked for
+        lf = local_fields(ops, U, region, A[parts].sum(0), S[parts].sum(0), everywhere=True)
+        np.testing.assert_allclose(np.abs(lf.fields), np.abs(full.reshape(3 * len(p), -1)), rtol=1e-8, atol=1e-12)

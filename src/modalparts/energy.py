@@ -192,15 +192,15 @@ def local_rigidity(ops: ArapOperators, U: np.ndarray, *, chunk: int | None = Non
         edges = np.flatnonzero(np.asarray(mask, bool)[ops.rows])
         scatter, G = ops.scatter[pts][:, edges], ops.G[rows3]
     rows, cols, Cp = ops.rows[edges], ops.cols[edges], ops.Cpinv[pts]
-    if chunk is None:  # per-edge arrays of at most ~50 MB
+    if chunk is None:  # as many fields as keep a per-edge (m, 3, k) array near 48 MB, 16 to 64
         chunk = int(np.clip(6_000_000 // max(3 * len(rows), 1), 16, 64))
-    # b_i^T C_i^+ b_i: one batched 3x3 product for every field at once
-    b = (G @ U).reshape(len(pts), 3, K)
-    second = (np.matmul(Cp, b) * b).sum(axis=1)
     out = np.zeros((n, K))
     for k0 in range(0, K, chunk):
         Uk = U[:, k0 : k0 + chunk].reshape(n, 3, -1)
         delta = Uk[rows] - Uk[cols]  # (m, 3, k)
         first = scatter @ np.einsum("mak,mak->mk", delta, delta)
-        out[pts, k0 : k0 + chunk] = np.maximum(first - second[:, k0 : k0 + chunk], 0.0)
+        # b_i^T C_i^+ b_i: one batched 3x3 product per point
+        b = (G @ U[:, k0 : k0 + chunk]).reshape(len(pts), 3, -1)
+        second = (np.matmul(Cp, b) * b).sum(axis=1)
+        out[pts, k0 : k0 + chunk] = np.maximum(first - second, 0.0)
     return out

@@ -346,7 +346,7 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     its parts' (:func:`part_forms`), so ``kappa_1`` and the gain are K x K
     eigenproblems; the participation needs the union's softest field
     (:func:`softest_participation`), so it is computed only for the pairs
-    whose gain is below that of the merge chosen. Measured on PSB 1 from 5
+    whose gain is at most that of the merge chosen. Measured on PSB 1 from 5
     initial parts: 9 participations instead of 62, the merge 0.31 -> 0.18 s.
     `forms`: the parts' reduced matrices, if known.
     Returns ``(labels, A, S)``: labels ``0..L-1`` in the order of the input's

@@ -1,7 +1,8 @@
 """Locally optimized deformation fields (Sec. 6.1, Eq. 13).
 
 For a region of interest I, the fields of the span of the global modes U
-with the least energy inside I, whatever they do elsewhere:
+with the least energy inside I, whatever they do elsewhere (they are
+computed on I and its neighbours only unless asked for everywhere):
 
     U^T H_I U x = kappa U^T S_I U x                                   (Eq. 13)
 
@@ -162,6 +163,7 @@ def local_fields(
     *,
     n_fields: int | None = None,
     with_articulation: bool = True,
+    everywhere: bool = False,
 ) -> LocalFields:
     """Solve Eq. 13 for a region given its reduced matrices.
 
@@ -174,6 +176,9 @@ def local_fields(
     n_fields : int or None   keep this many lowest fields (default: all)
     with_articulation : bool, default=True   also the articulation weights and local
         rigidity on the region (otherwise weights of 1 and ``rigidity`` None)
+    everywhere : bool, default=False   the fields ``U x_k`` on the whole shape; by default
+        only on the region and its neighbours, 0 elsewhere (:func:`region_fields`), which is
+        all that the fits and the rigidity on the region read
 
     Returns
     -------
@@ -183,7 +188,7 @@ def local_fields(
     if n_fields is not None:
         kappa, X = kappa[:n_fields], X[:, :n_fields]
     region = np.asarray(region, bool)
-    Z = region_fields(ops, U, region, X)
+    Z = U @ X if everywhere else region_fields(ops, U, region, X)
     if not with_articulation:
         return LocalFields(kappa, Z, np.ones(len(kappa)), None, np.asarray(region, bool))
     a, E = articulation(ops, Z, mask=region)
@@ -194,11 +199,14 @@ def region_fields(ops: ArapOperators, U: np.ndarray, region: np.ndarray, X: np.n
     """``U X`` on the points of `region` and their neighbours (what the fields'
     fits and local rigidity there read), 0 elsewhere: the cost follows the
     region's size, not the shape's."""
+    region = np.asarray(region, bool)
     reach = region.copy()
     reach[ops.cols[region[ops.rows]]] = True
-    if reach.all():
-        return U @ X
     n, M = ops.n, X.shape[1]
+    if reach.mean() > 0.5:  # most of the shape: one product, no copy of U's rows
+        Z = (U @ X).reshape(n, 3, M)
+        Z[~reach] = 0.0
+        return Z.reshape(3 * n, M)
     idx = np.flatnonzero(reach)
     Z = np.zeros((n, 3, M))
     Z[idx] = (U.reshape(n, 3, -1)[idx].reshape(3 * len(idx), -1) @ X).reshape(-1, 3, M)

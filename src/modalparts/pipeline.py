@@ -107,7 +107,10 @@ def _crease_band(input_faces, faces) -> float:
     0.121 / 0.038 / 0.058 with 0.3 (their meshes 0.080 / 0.032 / 0.063), so
     the cloud/mesh gap went from +0.046 to +0.014; 0.35 and 0.4 gave +0.018
     and +0.021. The 9 PSB models as clouds of their vertices: 0.134 -> 0.132.
-    The mesh's 0.25 comes from the scan in snap_to_creases."""
+    The mesh's 0.25 comes from the scan in snap_to_creases. The 0.3 was
+    chosen on the three clouds that measure the gap (the vertex clouds are a
+    second, mixed check), and it follows the input's kind, not its graph: a
+    mesh analysed with a k-NN neighbourhood keeps 0.25, untested."""
     return 0.25 if input_faces is not None and faces is not None else 0.3
 
 
