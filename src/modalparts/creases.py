@@ -21,7 +21,7 @@ and the clean models gain a little too.
 On by default (``decompose(creases=False)``, ``--no-creases`` turn it
 off): on PSB it takes the mean 1 - Rand index from 0.143 to 0.096 with the
 hierarchy (0.160 to 0.120 without), the models as clouds of their vertices
-from 0.165 to 0.133, and every robustness target stays met
+from 0.165 to 0.132, and every robustness target stays met
 (``benchmarks/robustness.py``). A cloud's Sec. 6 boundaries lie farther
 from the crease, and its band is wider (0.3 against 0.25,
 :func:`modalparts.pipeline._crease_band`): with a mesh's band, PSB 201

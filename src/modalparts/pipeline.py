@@ -226,9 +226,8 @@ def decompose(
         around it (:func:`modalparts.creases.snap_to_creases`; not in the
         paper). PSB dev 1 - Rand: 0.143 -> 0.096 with `hierarchy` (0.160 ->
         0.120 without); the PSB models as clouds of their vertices 0.165 ->
-        0.133. A cloud's Sec. 6 boundaries often lie too far from the
-        creases for the band to reach them, so clouds gain less than
-        meshes (see :mod:`modalparts.creases`).
+        0.132. A cloud's Sec. 6 boundaries lie farther from the creases, so
+        its band is wider (:func:`_crease_band`).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
