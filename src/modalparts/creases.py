@@ -24,7 +24,7 @@ hierarchy (0.160 to 0.120 without), the models as clouds of their vertices
 from 0.165 to 0.132, and every robustness target stays met
 (``benchmarks/robustness.py``). A cloud's Sec. 6 boundaries lie farther
 from the crease, and its band is wider (0.3 against 0.25,
-:func:`modalparts.pipeline._crease_band`): with a mesh's band, PSB 201
+:func:`modalparts.pipeline._crease_cut`): with a mesh's band, PSB 201
 sampled as a cloud scored 0.158 (0.154 without creases, its mesh 0.063);
 with 0.3 it scores 0.058. Where a part's boundary is no joint (too few parts), its band
 can hold two creases (a thigh's knee and hip) and the choice between them
@@ -163,7 +163,7 @@ def crease_normals(points: np.ndarray, edges: np.ndarray, faces: np.ndarray | No
     the faces carry no orientation (the dual triangles of a subsample), each
     face is turned to agree with its corners' `reference` normals. A cloud
     takes :func:`cloud_normals` of the smoothed points (the pipeline smooths
-    no cloud: see :func:`modalparts.pipeline._crease_graph`).
+    no cloud: see :func:`modalparts.pipeline._crease_cut`).
 
     Why smoothed: under noise of 1% of the diagonal along the normals the
     raw normals' angles drown the creases and the cuts wandered (PSB 201

@@ -121,14 +121,20 @@ def nonrigid_fields(ops: ArapOperators, points: np.ndarray, U: np.ndarray, regio
     lf = local_fields(ops, U, region, A, S, n_fields=n_fields)
     if rigid_share <= 0 or not len(lf.kappa):
         return lf
-    idx = np.flatnonzero(region)
-    K = lf.fields.shape[1]
-    keep = nonrigid_fraction(points[idx], lf.fields.reshape(-1, 3, K)[idx].reshape(-1, K)) >= rigid_share
+    keep = _nonrigid_on(points, lf.fields, region, rigid_share)
     if keep.all():
         return lf
     a = lf.articulation[keep]
     return LocalFields(lf.kappa[keep], lf.fields[:, keep], a / a.min() if len(a) else a, lf.rigidity[:, keep],
                        lf.region)
+
+
+def _nonrigid_on(points: np.ndarray, Z: np.ndarray, region: np.ndarray, rigid_share: float) -> np.ndarray:
+    """Which fields (columns of `Z`, (3N, K)) no rigid motion of the region's points
+    explains up to `rigid_share` of their norm there (:func:`modalparts.rigid_fit.nonrigid_fraction`)."""
+    idx = np.flatnonzero(region)
+    K = Z.shape[1]
+    return nonrigid_fraction(points[idx], Z.reshape(-1, 3, K)[idx].reshape(-1, K)) >= rigid_share
 
 
 def softest_participation(ops: ArapOperators, points: np.ndarray, U: np.ndarray, region: np.ndarray, A: np.ndarray,
@@ -141,9 +147,7 @@ def softest_participation(ops: ArapOperators, points: np.ndarray, U: np.ndarray,
     if not len(kappa):
         return None
     Z = region_fields(ops, U, region, X[:, :n_fields])
-    idx = np.flatnonzero(region)
-    K = Z.shape[1]
-    kept = np.flatnonzero(nonrigid_fraction(points[idx], Z.reshape(-1, 3, K)[idx].reshape(-1, K)) >= rigid_share)
+    kept = np.flatnonzero(_nonrigid_on(points, Z, region, rigid_share))
     if not len(kept):
         return None
     E = local_rigidity(ops, Z[:, kept[:1]], mask=region)

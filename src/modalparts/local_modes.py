@@ -145,13 +145,13 @@ def reduced_eigenproblem(A: np.ndarray, S: np.ndarray, *, vectors: bool = True):
     b, V = np.linalg.eigh(S)
     keep = b > 1e-10 * max(b[-1], 1e-300)
     T = V[:, keep] / np.sqrt(b[keep])
-    if not vectors:
-        kappa = sla.eigh(T.T @ A @ T, eigvals_only=True)
-        return kappa[kappa > 1e-6 * max(abs(kappa).max(), 1e-300)]
-    kappa, Y = sla.eigh(T.T @ A @ T)
-    X = T @ Y
+    M = T.T @ A @ T
+    if vectors:
+        kappa, Y = sla.eigh(M)
+    else:
+        kappa = sla.eigh(M, eigvals_only=True)
     ok = kappa > 1e-6 * max(abs(kappa).max(), 1e-300)
-    return kappa[ok], X[:, ok]
+    return (kappa[ok], (T @ Y)[:, ok]) if vectors else kappa[ok]
 
 
 def local_fields(
@@ -190,7 +190,7 @@ def local_fields(
     region = np.asarray(region, bool)
     Z = U @ X if everywhere else region_fields(ops, U, region, X)
     if not with_articulation:
-        return LocalFields(kappa, Z, np.ones(len(kappa)), None, np.asarray(region, bool))
+        return LocalFields(kappa, Z, np.ones(len(kappa)), None, region)
     a, E = articulation(ops, Z, mask=region)
     return LocalFields(kappa, Z, a, E, region)
 

@@ -71,14 +71,31 @@ def _lengths(points: np.ndarray, W: sp.spmatrix) -> sp.csr_matrix:
     return sp.csr_matrix((np.maximum(d, 1e-300), (c.row, c.col)), shape=W.shape)
 
 
-def _crease_graph(input_points, input_faces, points, faces, vertex_map, W, subsampled) -> tuple[np.ndarray, np.ndarray]:
-    """Edges ``(E, 2)`` and unit normals ``(n, 3)`` of the analysis `points` for
-    :func:`modalparts.creases.snap_to_creases`: a mesh's edges (for a
-    subsample, its cells' adjacencies, `faces`), a cloud's neighbourhood
-    graph `W`; a mesh's normals are those of its smoothed surface
-    (:func:`modalparts.creases.crease_normals`), a subsample's faces turned
-    to agree with the input's vertex normals averaged over each analysis
-    point's input vertices (`vertex_map`)."""
+def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsampled) -> dict:
+    """The graph and band of :func:`modalparts.creases.snap_to_creases` on the
+    analysis `points`, as its keyword arguments ``edges`` ``(E, 2)``,
+    ``normals`` ``(n, 3)`` and ``band``.
+
+    A mesh cuts along its edges (for a subsample, its cells' adjacencies,
+    `faces`) with the normals of its smoothed surface
+    (:func:`modalparts.creases.crease_normals`; a subsample's faces turned to
+    agree with the input's vertex normals averaged over each analysis point's
+    input vertices, `vertex_map`), in a band of 0.25 of the smaller part's
+    extent (the scan in snap_to_creases). A cloud cuts along its
+    neighbourhood graph `W` with unsmoothed normals, in a band of 0.3.
+
+    Why a cloud's band is wider: its graph is wider than a mesh's one-ring
+    (about 12 neighbours against 6), and its joints bend over a wider zone,
+    so its Sec. 6 boundaries lie farther out along a limb than the mesh's,
+    beyond the crease that a quarter of the extent reaches. Measured: PSB 1,
+    81 and 201 sampled as clouds against the humans 0.118 / 0.038 / 0.158
+    with 0.25, 0.121 / 0.038 / 0.058 with 0.3 (their meshes 0.080 / 0.032 /
+    0.063), so the cloud/mesh gap went from +0.046 to +0.014; 0.35 and 0.4
+    gave +0.018 and +0.021. The 9 PSB models as clouds of their vertices:
+    0.134 -> 0.132. The 0.3 was chosen on the three clouds that measure the
+    gap (the vertex clouds are a second, mixed check), and it follows the
+    input's kind, not its graph: a mesh analysed with a k-NN neighbourhood
+    keeps 0.25, untested."""
     n = len(points)
     if input_faces is not None and faces is not None:
         reference = None
@@ -86,32 +103,12 @@ def _crease_graph(input_points, input_faces, points, faces, vertex_map, W, subsa
             vn = vertex_normals(input_points, input_faces, missing=0.0)  # unused vertices add nothing
             reference = np.stack([np.bincount(vertex_map, weights=vn[:, c], minlength=n) for c in range(3)], axis=1)
         edges = mesh_edges(faces)
-        return edges, crease_normals(points, edges, faces, reference)
+        return {"edges": edges, "normals": crease_normals(points, edges, faces, reference), "band": 0.25}
     g = sp.triu(sp.coo_matrix(W), k=1).tocoo()
     edges = np.unique(np.column_stack([g.row, g.col]).astype(np.int64), axis=0)
     # no smoothing: a cloud's radius graph spans thin parts from side to side, and smoothing
     # flattens them (PSB 201 as a cloud: 0.158 against the humans unsmoothed, 0.201 after 150 rounds)
-    return edges, crease_normals(points, edges, iterations=0)
-
-
-def _crease_band(input_faces, faces) -> float:
-    """The band of :func:`modalparts.creases.snap_to_creases`: 0.25 of the smaller
-    part's extent for a mesh, 0.3 for a cloud (where :func:`_crease_graph` cuts
-    along the neighbourhood graph).
-
-    A cloud's neighbourhood graph is wider than a mesh's one-ring (about 12
-    neighbours against 6), and its joints bend over a wider zone. Its Sec. 6
-    boundaries then lie farther out along a limb than the mesh's, beyond the
-    crease that a quarter of the extent reaches. Measured: PSB 1, 81 and 201
-    sampled as clouds against the humans 0.118 / 0.038 / 0.158 with 0.25,
-    0.121 / 0.038 / 0.058 with 0.3 (their meshes 0.080 / 0.032 / 0.063), so
-    the cloud/mesh gap went from +0.046 to +0.014; 0.35 and 0.4 gave +0.018
-    and +0.021. The 9 PSB models as clouds of their vertices: 0.134 -> 0.132.
-    The mesh's 0.25 comes from the scan in snap_to_creases. The 0.3 was
-    chosen on the three clouds that measure the gap (the vertex clouds are a
-    second, mixed check), and it follows the input's kind, not its graph: a
-    mesh analysed with a k-NN neighbourhood keeps 0.25, untested."""
-    return 0.25 if input_faces is not None and faces is not None else 0.3
+    return {"edges": edges, "normals": crease_normals(points, edges, iterations=0), "band": 0.3}
 
 
 def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarray, input_points: np.ndarray,
@@ -227,7 +224,7 @@ def decompose(
         paper). PSB dev 1 - Rand: 0.143 -> 0.096 with `hierarchy` (0.160 ->
         0.120 without); the PSB models as clouds of their vertices 0.165 ->
         0.132. A cloud's Sec. 6 boundaries lie farther from the creases, so
-        its band is wider (:func:`_crease_band`).
+        its band is wider (:func:`_crease_cut`).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
@@ -348,9 +345,8 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
     if params.get("creases") and refine and point_labels.max() > 0:
         t = time.perf_counter()
         before = point_labels
-        point_labels = snap_to_creases(prep.points, point_labels, *_crease_graph(
-            shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W, prep.subsampled),
-            band=_crease_band(shape.faces, prep.faces))
+        point_labels = snap_to_creases(prep.points, point_labels, **_crease_cut(
+            shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W, prep.subsampled))
         point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
         if nodes is not None:
             relabel_leaves(nodes, before, point_labels)
@@ -420,10 +416,9 @@ def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max
     labels[region] = np.asarray(new_ids)[sub[region]]
     if state.get("creases") and k > 1:
         # the new boundaries, like the saved ones, onto the creases nearby
-        graph = _crease_graph(state["input_points"], state["input_faces"], points, state.get("faces"),
-                              state["vertex_map"], W, bool(state["subsampled"]))
-        moved = snap_to_creases(points, labels, *graph, only=new_ids,
-                                band=_crease_band(state["input_faces"], state.get("faces")))
+        cut = _crease_cut(state["input_points"], state["input_faces"], points, state.get("faces"),
+                          state["vertex_map"], W, bool(state["subsampled"]))
+        moved = snap_to_creases(points, labels, only=new_ids, **cut)
         if all((moved == p).any() for p in new_ids):
             labels = moved
     return labels, {"part": int(part), "new_parts": new_ids, "kappa1": kappa1}
