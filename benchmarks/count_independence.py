@@ -6,8 +6,8 @@
 Models: ``horse`` (``DATA/poses/horse/1.obj``), a PSB id (``DATA/psb-dev/off/<id>.off``) or a mesh path;
 default the horse and PSB model 1. For each model and each setting, boundary optimization alone
 (``hierarchy=False``) and boundary optimization plus hierarchical refinement of every part
-(``hierarchy=True``, Sec. 6.3), ``modalparts.decompose`` runs once per initial count (``n_parts``, default
-5 and 12; ``rng=0``, no rigging). Printed per model and setting: 1 - Rand index between the two final
+(``hierarchy=True``, Sec. 6.3), ``modalparts.decompose`` runs once per initial count (``initial_parts``
+with the hierarchy, ``n_parts`` without; default 5 and 12; ``rng=0``, no rigging). Printed per model and setting: 1 - Rand index between the two final
 decompositions over the input vertices (``modalparts.metrics.rand_distance``; target <= 0.05, issue 3),
 the same for the initial decompositions of Sec. 5 on the analysis points (for scale), the part counts,
 and the seconds of the modal analysis against boundary optimization plus hierarchy (issue 3's speed
@@ -71,7 +71,8 @@ def main(argv=None) -> None:
             decs = []
             for n in (few, many):
                 say(f"[{name}] hierarchy={hierarchy} n_parts={n} ...")
-                dec = mp.decompose(shape, n_parts=n, rng=0, refine=True, hierarchy=hierarchy, rigging=False, **opts)
+                count = {"initial_parts": n} if hierarchy else {"n_parts": n}  # the hierarchy settles its own count
+                dec = mp.decompose(shape, rng=0, refine=True, hierarchy=hierarchy, rigging=False, **count, **opts)
                 say(f"[{name}]   -> {dec.n_parts} parts, {dec.timings['total']:.1f} s")
                 decs.append(dec)
             a, b = decs

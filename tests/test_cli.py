@@ -73,6 +73,7 @@ def test_default_output_folder_beside_input(tube_file, tmp_path):
         (["decompose", "{tmp}/flat.off"], "zero area"),
         (["decompose", "{tube}", "--stiffness", "{tmp}/missing.txt"], "no such stiffness file"),
         (["decompose", "{tube}", "--stiffness", "{tmp}/few.xyz"], "one value per input vertex"),
+        (["decompose", "{tube}", "--initial-parts", "4", "--no-hierarchy"], "initial_parts"),
     ],
 )
 def test_bad_input_one_line_exit_2(tube_file, tmp_path, args, message):

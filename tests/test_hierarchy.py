@@ -41,8 +41,8 @@ def test_merge_rejoins_a_split_segment_and_keeps_the_joints():
 
 def test_hierarchy_result_does_not_depend_on_the_initial_count():
     p, f, lab = capsule_chain(4)
-    few = decompose(Shape(p, f), n_parts=2, hierarchy=True, rigging=False)
-    many = decompose(Shape(p, f), n_parts=9, hierarchy=True, rigging=False)
+    few = decompose(Shape(p, f), initial_parts=2, hierarchy=True, rigging=False)
+    many = decompose(Shape(p, f), initial_parts=9, hierarchy=True, rigging=False)
     assert few.n_parts == many.n_parts
     assert rand_distance(few.labels, many.labels) <= 0.05
     # and neither collapsed: every final part lies within one true segment
@@ -123,3 +123,36 @@ def test_softest_participation_is_that_of_the_first_nonrigid_local_field():
     assert not np.isclose(share, first)  # not the softest field's, which is rigid on the region
     # every field rigid on the region: nothing to measure
     assert softest_participation(ops, p, U, region, A[0] + A[1], S[0] + S[1], n_fields=8, rigid_share=1.1) is None
+
+
+def _tree_ok(dec):
+    leaves = [n for n in dec.hierarchy if n["part"] >= 0]
+    ids = {n["id"] for n in dec.hierarchy}
+    return ({n["part"] for n in leaves} == set(range(dec.n_parts))
+            and sum(n["size"] for n in leaves) == len(dec.prepared.points)
+            and all(n["parent"] is None or n["parent"] in ids for n in dec.hierarchy))
+
+
+def test_a_given_count_is_kept_by_merging_whole_segments():
+    p, f, lab = capsule_chain(4)
+    free = decompose(Shape(p, f), initial_parts=2, rigging=False)
+    assert free.n_parts == 4  # the hierarchy alone leaves the count: the test can fail
+    dec = decompose(Shape(p, f), n_parts=2, rigging=False)
+    assert dec.n_parts == 2 and _tree_ok(dec)
+    # the merges join whole segments: each segment lies in one part
+    table = np.zeros((lab.max() + 1, 2))
+    np.add.at(table, (lab, dec.labels), 1)
+    assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.95
+
+
+def test_a_given_count_is_kept_by_splitting_inside_segments():
+    p, f, lab = capsule_chain(3)
+    free = decompose(Shape(p, f), initial_parts=5, rigging=False)
+    assert free.n_parts == 3  # the hierarchy alone leaves the count: the test can fail
+    dec = decompose(Shape(p, f), n_parts=5, rigging=False)
+    assert dec.n_parts == 5 and _tree_ok(dec)
+    # the splits cut inside segments: each part lies in one segment
+    table = np.zeros((dec.n_parts, lab.max() + 1))
+    np.add.at(table, (dec.labels, lab), 1)
+    assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.95
+    assert len({int(x) for x in table.argmax(axis=1)}) == 3  # and every segment keeps a part

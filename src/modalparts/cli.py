@@ -51,6 +51,8 @@ def _positive_float(text):
 def _add_decompose_options(p):
     p.add_argument("-o", "--output", metavar="OUTDIR", help="output folder (default: <stem>_parts/ beside the input)")
     p.add_argument("--parts", type=_positive_int, metavar="K", help="number of parts (default: automatic, Fig. 4)")
+    p.add_argument("--initial-parts", type=_positive_int, metavar="K",
+                   help="Sec. 5's count, where the hierarchy starts (default: --parts, else automatic)")
     p.add_argument("--max-parts", type=_positive_int, default=20, metavar="K",
                    help="largest automatic count (default 20)")
     p.add_argument("--modes", type=_positive_int, default=100, metavar="N", help="eigenmodes used (default 100)")
@@ -299,6 +301,7 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
         stiffness=stiffness,
         n_modes=args.modes,
         n_parts=args.parts,
+        initial_parts=args.initial_parts,
         max_parts=args.max_parts,
         neighborhood_kind=args.neighborhood,
         radius=args.radius,

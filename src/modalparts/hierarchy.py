@@ -27,7 +27,7 @@ from .local_modes import LocalFields, local_fields, part_forms, reduced_eigenpro
 from .rigid_fit import fit_data, nonrigid_fraction
 
 __all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "nonrigid_fields",
-           "relabel_leaves", "smallest_kappa", "softest_participation", "split_gain"]
+           "relabel_leaves", "settle_count", "smallest_kappa", "softest_participation", "split_gain"]
 
 log = logging.getLogger(__name__)
 
@@ -321,6 +321,18 @@ def split_gain(points: np.ndarray, region: np.ndarray, sub: np.ndarray, kappa1: 
                      for c, kc in enumerate(child_kappa)))
 
 
+def _pair_gain(points: np.ndarray, labels: np.ndarray, i: int, j: int, ku: float, A: np.ndarray, S: np.ndarray,
+               own: dict) -> float:
+    """:func:`split_gain` of the union of parts i and j (``kappa_1`` `ku`) cut into
+    i and j; `own` caches each part's ``kappa_1`` (a part's entry must go when it changes)."""
+    for p in (i, j):
+        if p not in own:
+            own[p] = smallest_kappa(A[p], S[p])
+    region = (labels == i) | (labels == j)
+    sub = np.where(labels == i, 0, np.where(labels == j, 1, -1))
+    return split_gain(points, region, sub, ku, [own[i], own[j]])
+
+
 def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray, graph: sp.spmatrix,
                            lambda_max: float, *, forms: tuple[np.ndarray, np.ndarray] | None = None,
                            points: np.ndarray | None = None, max_participation: float | None = None,
@@ -370,12 +382,7 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
             return None, np.inf, False  # fewer than two non-rigid fields: left alone
         if points is None:  # the most rigid union first
             return ku, -ku, ku > lambda_max
-        region = (labels == i) | (labels == j)
-        for p in (i, j):
-            if p not in own:
-                own[p] = smallest_kappa(A[p], S[p])
-        sub = np.where(labels == i, 0, np.where(labels == j, 1, -1))
-        gain = split_gain(points, region, sub, ku, [own[i], own[j]])
+        gain = _pair_gain(points, labels, i, j, ku, A, S, own)
         if gain >= merge_gain:
             return ku, gain, False  # the cut between them stiffens both: a joint
         if ku > lambda_max or max_participation is None:
@@ -417,3 +424,86 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     ok = labels >= 0
     kept, out[ok] = np.unique(labels[ok], return_inverse=True)
     return out, A[kept], S[kept]
+
+
+def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: np.ndarray, graph: sp.csr_matrix,
+                 lengths: sp.csr_matrix, n_parts: int, *, forms: tuple[np.ndarray, np.ndarray] | None = None,
+                 nodes: list[Node] | None = None, cluster_modes: int = 20, min_points: int = 60):
+    """Merge or split the hierarchy's leaves until there are `n_parts` (not in the
+    paper: the user's part count, which the hierarchy alone would not keep).
+
+    Too many parts: the adjacent pair whose cut stiffens their union least
+    (:func:`split_gain`; a union with fewer than two non-rigid fields, which
+    moves rigidly, first) is merged, one pair at a time. Too few: the softest
+    part, by its scale-free stiffness ``kappa_1 * s`` (:func:`split_gain`),
+    is split in two by :func:`refine_part`; a part that will not split (its
+    clustering keeps it whole, or a half would hold fewer than `min_points`)
+    is passed over for the next softest. Pieces of the shape that touch no
+    other part are never merged, and when no part splits the count stays
+    short (logged). `nodes`, the hierarchy's tree, gains the halves as
+    children of the leaf that was split, and its leaves follow the merges.
+
+    Returns ``(labels, A, S)`` like :func:`merge_rigid_neighbours`.
+    """
+    labels = labels.copy()
+    J = int(labels.max()) + 1
+    A, S = part_forms(ops, U, labels, J) if forms is None else (forms[0].copy(), forms[1].copy())
+    g = sp.coo_matrix(graph)
+    own: dict = {}
+    gains: dict = {}
+    while J > n_parts:
+        pairs = [tuple(p) for p in label_pairs(labels, g.row, g.col).tolist()]
+        if not pairs:
+            log.info("hierarchy: %d parts, no two adjacent: %d asked", J, n_parts)
+            break
+        for i, j in pairs:
+            if (i, j) not in gains:
+                ku = smallest_kappa(A[i] + A[j], S[i] + S[j])
+                gains[i, j] = 0.0 if ku is None else _pair_gain(points, labels, i, j, ku, A, S, own)
+        i, j = min(pairs, key=lambda p: (gains[p], p))
+        log.debug("hierarchy: to %d parts, merge %d and %d (gain %.3g)", n_parts, i, j, gains[i, j])
+        old = labels.copy()
+        labels[labels == j] = i
+        labels[labels == J - 1] = j  # the last id fills the gap
+        A[i] += A[j]
+        S[i] += S[j]
+        A[j], S[j] = A[J - 1], S[J - 1]
+        A, S = A[: J - 1], S[: J - 1]
+        J -= 1
+        if nodes is not None:
+            relabel_leaves(nodes, old, labels)
+        own, gains = {}, {}
+    while J < n_parts:
+        def softness(p):
+            kp = smallest_kappa(A[p], S[p])
+            return np.inf if kp is None else kp * float(points[labels == p].var(axis=0).sum())
+
+        for p in sorted(range(J), key=lambda p: (softness(p), p)):
+            region = labels == p
+            if region.sum() < 2 * min_points:
+                continue
+            sub, _ = refine_part(ops, points, U, region, graph, lengths, n_parts=2, cluster_modes=cluster_modes,
+                                 forms=(A[p], S[p]), iterations=4, restarts=False)
+            sizes = np.bincount(sub[sub >= 0], minlength=2)
+            if len(sizes) == 2 and sizes.min() >= min_points:
+                break
+        else:
+            log.info("hierarchy: no part splits further: %d parts, %d asked", J, n_parts)
+            break
+        log.debug("hierarchy: to %d parts, split %d (%d + %d points)", n_parts, p, *sizes)
+        Ac, Sc = part_forms(ops, U, sub, 2)
+        labels[sub == 1] = J
+        A = np.concatenate([A, Ac[1:]])
+        S = np.concatenate([S, Sc[1:]])
+        A[p], S[p] = Ac[0], Sc[0]
+        if nodes is not None:
+            leaf = next((n for n in nodes if n.part == p), None)
+            depth = 0 if leaf is None else leaf.depth + 1
+            for c, part in ((0, p), (1, J)):
+                nodes.append(Node(len(nodes), None if leaf is None else leaf.id, depth, None,
+                                  int((sub == c).sum()), part=part))
+            for n in nodes[:-2]:
+                if n.part == p:
+                    n.part = -1
+        J += 1
+    return labels, A, S

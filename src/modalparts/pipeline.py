@@ -29,7 +29,7 @@ from .clustering import cluster, merge_small_parts
 from .creases import crease_normals, snap_to_creases
 from .energy import arap_hessian, arap_operators
 from .errors import InputError, check_int
-from .hierarchy import hierarchical_refinement, refine_part, relabel_leaves
+from .hierarchy import hierarchical_refinement, refine_part, relabel_leaves, settle_count
 from .local_modes import part_forms, update_forms
 from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
@@ -171,6 +171,7 @@ def decompose(
     *,
     n_modes: int = 100,
     n_parts: int | None = None,
+    initial_parts: int | None = None,
     max_parts: int = 20,
     neighborhood_kind: str = "auto",
     radius: float | None = None,
@@ -193,7 +194,19 @@ def decompose(
     n_modes : int, default=100
         Non-trivial modes used (``N_t``).
     n_parts : int or None, default=None
-        Part count; ``None`` picks it at the sharpest knee of the error curve.
+        Part count of the result; ``None`` picks it at the sharpest knee of
+        the error curve (Fig. 4), and the hierarchy settles it. Given, it is
+        Section 5's count too, and after the hierarchy its leaves are merged
+        or split until there are `n_parts`
+        (:func:`modalparts.hierarchy.settle_count`): the hierarchy alone
+        ends near the same count from any start, whatever was asked (the
+        cow asked for 15 parts gave 10). The count can fall short when a
+        part cannot be split or a later stage empties one (logged).
+    initial_parts : int or None, default=None
+        Section 5's count, from which the hierarchy starts (default
+        `n_parts`, else the automatic count): the paper's Fig. 8b runs from
+        5 and from 12 (``benchmarks/count_independence.py``). Needs
+        `hierarchy` and `refine`.
     max_parts : int, default=20
         Largest count tried when ``n_parts`` is None.
     neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"
@@ -248,6 +261,11 @@ def decompose(
     check_int(n_modes, "n_modes", 1)
     if n_parts is not None:
         check_int(n_parts, "n_parts", 1)
+    if initial_parts is not None:
+        check_int(initial_parts, "initial_parts", 1)
+        if not (hierarchy and refine):
+            raise InputError("initial_parts (--initial-parts) is where the hierarchy starts and needs it: not with "
+                             "hierarchy=False or refine=False (--no-hierarchy, --no-refine); there n_parts is the count")
     if cluster_modes is not None:
         check_int(cluster_modes, "cluster_modes", 1)
     seed = rng if isinstance(rng, (int, np.integer)) else None
@@ -276,7 +294,7 @@ def decompose(
     # the rig 12.7 s with two threads, 2.2 s with one)
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
-        params = {"n_modes": int(modes.n_modes), "n_parts": n_parts, "max_parts": max_parts,
+        params = {"n_modes": int(modes.n_modes), "n_parts": n_parts, "initial_parts": initial_parts, "max_parts": max_parts,
                   "neighborhood": neighborhood_kind, "radius": radius, "k": k, "max_points": max_points,
                   "backend": modes.backend, "refine": refine, "hierarchy": hierarchy, "creases": creases,
                   "cluster_modes": cluster_modes,
@@ -304,7 +322,8 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         # parts instead of 11 without this)
         near = prep.boundary | (np.asarray(sp.csr_matrix(W) @ prep.boundary.astype(np.float64)).ravel() > 0)
         counted = ~near
-    cl = cluster(data, rigidity, W, lengths, n_parts=n_parts, max_parts=max_parts, counted=counted)
+    start = n_parts if params.get("initial_parts") is None else params["initial_parts"]
+    cl = cluster(data, rigidity, W, lengths, n_parts=start, max_parts=max_parts, counted=counted)
     timings["clustering"] = time.perf_counter() - t
     log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
 
@@ -331,6 +350,12 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
             ops, prep.points, modes.vectors, float(modes.values[nc - 1]), point_labels, W, lengths, cluster_modes=nc,
             forms=forms,
         )
+        if n_parts is not None and int(point_labels.max()) + 1 != n_parts:
+            before = point_labels
+            point_labels, *settled = settle_count(ops, prep.points, modes.vectors, point_labels, W, lengths, n_parts,
+                                                  forms=forms, nodes=nodes, cluster_modes=nc)
+            forms = tuple(settled)
+            log.info("hierarchy: %d parts settled to %d", int(before.max()) + 1, int(point_labels.max()) + 1)
         forms_labels = point_labels
         if point_labels.max() > 0:
             # the boundaries between leaves of different parents, or of merged
