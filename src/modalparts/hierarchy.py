@@ -474,11 +474,10 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
             relabel_leaves(nodes, old, labels)
         own, gains = {}, {}
     while J < n_parts:
-        def softness(p):
-            kp = smallest_kappa(A[p], S[p])
-            return np.inf if kp is None else kp * float(points[labels == p].var(axis=0).sum())
-
-        for p in sorted(range(J), key=lambda p: (softness(p), p)):
+        kappa = [smallest_kappa(A[p], S[p]) for p in range(J)]
+        soft = [np.inf if kp is None else kp * float(points[labels == p].var(axis=0).sum())
+                for p, kp in enumerate(kappa)]
+        for p in sorted(range(J), key=lambda p: (soft[p], p)):
             region = labels == p
             if region.sum() < 2 * min_points:
                 continue

@@ -265,7 +265,8 @@ def decompose(
         check_int(initial_parts, "initial_parts", 1)
         if not (hierarchy and refine):
             raise InputError("initial_parts (--initial-parts) is where the hierarchy starts and needs it: not with "
-                             "hierarchy=False or refine=False (--no-hierarchy, --no-refine); there n_parts is the count")
+                             "hierarchy=False or refine=False (--no-hierarchy, --no-refine); there n_parts is the "
+                             "count")
     if cluster_modes is not None:
         check_int(cluster_modes, "cluster_modes", 1)
     seed = rng if isinstance(rng, (int, np.integer)) else None
@@ -294,8 +295,9 @@ def decompose(
     # the rig 12.7 s with two threads, 2.2 s with one)
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
-        params = {"n_modes": int(modes.n_modes), "n_parts": n_parts, "initial_parts": initial_parts, "max_parts": max_parts,
-                  "neighborhood": neighborhood_kind, "radius": radius, "k": k, "max_points": max_points,
+        params = {"n_modes": int(modes.n_modes), "n_parts": n_parts, "initial_parts": initial_parts,
+                  "max_parts": max_parts, "neighborhood": neighborhood_kind, "radius": radius, "k": k,
+                  "max_points": max_points,
                   "backend": modes.backend, "refine": refine, "hierarchy": hierarchy, "creases": creases,
                   "cluster_modes": cluster_modes,
                   "stiffness": stiffness is not None, "rigging": rigging, "seed": seed, "version": __version__}
