@@ -454,7 +454,7 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
     while J > n_parts:
         pairs = [tuple(p) for p in label_pairs(labels, g.row, g.col).tolist()]
         if not pairs:
-            log.info("hierarchy: %d parts, no two adjacent: %d asked", J, n_parts)
+            log.warning("hierarchy: %d parts, no two adjacent: %d asked", J, n_parts)
             break
         for i, j in pairs:
             if (i, j) not in gains:
@@ -487,7 +487,8 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
             if len(sizes) == 2 and sizes.min() >= min_points:
                 break
         else:
-            log.info("hierarchy: no part splits further: %d parts, %d asked", J, n_parts)
+            log.warning("hierarchy: %d parts, %d asked: no part splits further into halves of %d points or more "
+                        "(--no-hierarchy keeps Sec. 5's count)", J, n_parts, min_points)
             break
         log.debug("hierarchy: to %d parts, split %d (%d + %d points)", n_parts, p, *sizes)
         Ac, Sc = part_forms(ops, U, sub, 2)

@@ -103,7 +103,9 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     ax2.plot(c.counts, c.curvature, "s-", color="C1", ms=3)
     ax2.set_ylabel("knee score of log error", color="C1")
     final = "" if dec.n_parts == dec.clustering.n_parts else f", final {dec.n_parts}"
-    ax.set_title(f"error curve (Fig. 4): chosen {dec.clustering.n_parts}{final}", fontsize=10)
+    start = dec.parameters.get("initial_parts") or dec.parameters.get("n_parts")
+    how = "chosen" if start is None else "given"
+    ax.set_title(f"error curve (Fig. 4): {how} {dec.clustering.n_parts}{final}", fontsize=10)
 
     m = dec.modes
     diag = float(np.linalg.norm(np.ptp(prep.points, axis=0)))
