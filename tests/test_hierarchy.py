@@ -1,10 +1,11 @@
 """Hierarchical refinement (Sec. 6.3) and the merge of needless splits."""
 
 import numpy as np
+import scipy.sparse as sp
 
 from modalparts import Shape, decompose
 from modalparts.energy import arap_hessian, arap_operators
-from modalparts.hierarchy import merge_rigid_neighbours, smallest_kappa
+from modalparts.hierarchy import Node, merge_rigid_neighbours, settle_count, smallest_kappa
 from modalparts.local_modes import part_forms
 from modalparts.metrics import rand_distance
 from modalparts.modes import compute_modes
@@ -156,3 +157,34 @@ def test_a_given_count_is_kept_by_splitting_inside_segments():
     np.add.at(table, (dec.labels, lab), 1)
     assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.95
     assert len({int(x) for x in table.argmax(axis=1)}) == 3  # and every segment keeps a part
+
+
+def test_settle_count_keeps_forms_labels_and_tree_consistent():
+    p, f, lab = capsule_chain(4)
+    W = neighborhood(p, f)
+    ops = arap_operators(p, W)
+    U = compute_modes(arap_hessian(p, W, ops=ops), 40, points=p).vectors
+    c = W.tocoo()
+    lengths = sp.csr_matrix((np.linalg.norm(p[c.row] - p[c.col], axis=1), (c.row, c.col)), shape=W.shape)
+    merged = np.minimum(lab, 2)  # segments 2 and 3 merged: two leaves share part 2
+    for target in (2, 4):
+        nodes = [Node(i, None, 0, None, int((lab == i).sum()), part=min(i, 2)) for i in range(4)]
+        out, A, S = settle_count(ops, p, U, merged, W, lengths, target, forms=part_forms(ops, U, merged, 3),
+                                 nodes=nodes, min_points=30)
+        assert out.min() == 0 and out.max() == target - 1
+        A2, S2 = part_forms(ops, U, out, target)  # the reduced matrices follow the labels
+        np.testing.assert_allclose(A, A2, atol=1e-12 * np.abs(A2).max())
+        np.testing.assert_allclose(S, S2, atol=1e-12 * np.abs(S2).max())
+        leaves = [n for n in nodes if n.part >= 0]
+        assert {n.part for n in leaves} == set(range(target))
+        assert all(n.parent is None or n.parent < len(nodes) for n in nodes)
+    # the split of the shared part found the joint between its segments, and its
+    # halves hang under a new node of the union's size; the merged leaves are spent
+    table = np.zeros((4, 4))
+    np.add.at(table, (out, lab), 1)
+    assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.9 and len(set(table.argmax(axis=1))) == 4
+    top = nodes[4]
+    assert top.part == -1 and top.size == int((merged == 2).sum())
+    assert [n.parent for n in nodes[5:]] == [4, 4] and sum(n.size for n in nodes[5:]) == top.size
+    assert nodes[2].part == nodes[3].part == -1
+    assert sum(n.size for n in nodes if n.part >= 0) == len(p)

@@ -439,11 +439,18 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
     is split in two by :func:`refine_part`; a part that will not split (its
     clustering keeps it whole, or a half would hold fewer than `min_points`)
     is passed over for the next softest. Pieces of the shape that touch no
-    other part are never merged, and when no part splits the count stays
-    short (logged). `nodes`, the hierarchy's tree, gains the halves as
-    children of the leaf that was split, and its leaves follow the merges.
+    other part are never merged, so the count can stay above `n_parts`;
+    when no part splits it stays below (both logged).
 
-    Returns ``(labels, A, S)`` like :func:`merge_rigid_neighbours`.
+    `nodes`, the hierarchy's tree, follows: merged leaves share a part, and
+    the halves of a split become children of the leaf that held the part.
+    A part held by several merged leaves gets a new root node of its own
+    size for its halves, and those leaves become inner nodes without
+    children (``part`` -1): their points went to that node.
+
+    Returns ``(labels, A, S)``: labels ``0..n-1`` (a merge moves the last
+    id into the freed one; a split's second half takes a new last id) and
+    the parts' reduced matrices.
     """
     labels = labels.copy()
     J = int(labels.max()) + 1
@@ -473,19 +480,21 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
         if nodes is not None:
             relabel_leaves(nodes, old, labels)
         own, gains = {}, {}
+    whole: set = set()  # parts that would not split
     while J < n_parts:
         kappa = [smallest_kappa(A[p], S[p]) for p in range(J)]
         soft = [np.inf if kp is None else kp * float(points[labels == p].var(axis=0).sum())
                 for p, kp in enumerate(kappa)]
         for p in sorted(range(J), key=lambda p: (soft[p], p)):
             region = labels == p
-            if region.sum() < 2 * min_points:
+            if p in whole or region.sum() < 2 * min_points:
                 continue
             sub, _ = refine_part(ops, points, U, region, graph, lengths, n_parts=2, cluster_modes=cluster_modes,
                                  forms=(A[p], S[p]), iterations=4, restarts=False)
             sizes = np.bincount(sub[sub >= 0], minlength=2)
             if len(sizes) == 2 and sizes.min() >= min_points:
                 break
+            whole.add(p)  # unchanged until the end: not tried again
         else:
             log.warning("hierarchy: %d parts, %d asked: no part splits further into halves of %d points or more "
                         "(--no-hierarchy keeps Sec. 5's count)", J, n_parts, min_points)
@@ -497,13 +506,15 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
         S = np.concatenate([S, Sc[1:]])
         A[p], S[p] = Ac[0], Sc[0]
         if nodes is not None:
-            leaf = next((n for n in nodes if n.part == p), None)
-            depth = 0 if leaf is None else leaf.depth + 1
+            holders = [n for n in nodes if n.part == p]
+            for n in holders:
+                n.part = -1
+            if len(holders) == 1:
+                top = holders[0]
+            else:  # merged leaves: a node for their union holds the halves
+                top = Node(len(nodes), None, 0, None, int(region.sum()))
+                nodes.append(top)
             for c, part in ((0, p), (1, J)):
-                nodes.append(Node(len(nodes), None if leaf is None else leaf.id, depth, None,
-                                  int((sub == c).sum()), part=part))
-            for n in nodes[:-2]:
-                if n.part == p:
-                    n.part = -1
+                nodes.append(Node(len(nodes), top.id, top.depth + 1, None, int((sub == c).sum()), part=part))
         J += 1
     return labels, A, S

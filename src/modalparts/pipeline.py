@@ -200,8 +200,9 @@ def decompose(
         or split until there are `n_parts`
         (:func:`modalparts.hierarchy.settle_count`): the hierarchy alone
         ends near the same count from any start, whatever was asked (the
-        cow asked for 15 parts gave 10). The count can fall short when a
-        part cannot be split or a later stage empties one (logged).
+        cow asked for 15 parts gave 10). The count can fall short when no
+        part splits or a later stage empties one, and stay above it when
+        pieces of the shape cannot merge (logged).
     initial_parts : int or None, default=None
         Section 5's count, from which the hierarchy starts (default
         `n_parts`, else the automatic count): the paper's Fig. 8b runs from
