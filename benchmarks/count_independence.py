@@ -7,13 +7,13 @@ Models: ``horse`` (``DATA/poses/horse/1.obj``), a PSB id (``DATA/psb-dev/off/<id
 default the horse and PSB model 1. For each model and each setting, boundary optimization alone
 (``hierarchy=False``) and boundary optimization plus hierarchical refinement of every part
 (``hierarchy=True``, Sec. 6.3), ``modalparts.decompose`` runs once per initial count (``initial_parts``
-with the hierarchy, ``n_parts`` without; default 5 and 12; ``rng=0``, no rigging). Printed per model and setting: 1 - Rand index between the two final
-decompositions over the input vertices (``modalparts.metrics.rand_distance``; target <= 0.05, issue 3),
-the same for the initial decompositions of Sec. 5 on the analysis points (for scale), the part counts,
-and the seconds of the modal analysis against boundary optimization plus hierarchy (issue 3's speed
-target: the latter no longer than the former). The modal analysis is the paper's ``t_g`` (Table 1, "global
-typical vector fields"): the Hessian's assembly plus its eigenmodes, ``timings["hessian"] + timings["modes"]``;
-the eigenmodes alone are shown too.
+with the hierarchy, ``n_parts`` without; default 5 and 12; ``rng=0``, no rigging). Printed per model and
+setting: 1 - Rand index between the two final decompositions over the input vertices
+(``modalparts.metrics.rand_distance``; target <= 0.05, issue 3), the same for the initial decompositions
+of Sec. 5 on the analysis points (for scale), the part counts, and the seconds of the modal analysis
+against boundary optimization plus hierarchy (issue 3's speed target: the latter no longer than the former).
+The modal analysis is the paper's ``t_g`` (Table 1, "global typical vector fields"): the Hessian's assembly
+plus its eigenmodes, ``timings["hessian"] + timings["modes"]``; the eigenmodes alone are shown too.
 """
 
 from __future__ import annotations
@@ -58,7 +58,8 @@ def main(argv=None) -> None:
     few, many = args.counts
     t0 = time.perf_counter()
     lines = [f"| model | hierarchy | 1 - RI final ({few} vs {many}) | 1 - RI initial | parts from {few} | "
-             f"parts from {many} | modes s ({few} / {many}) | Hessian + modes s ({few} / {many}) | boundary + hierarchy s ({few} / {many}) | "
+             f"parts from {many} | modes s ({few} / {many}) | Hessian + modes s ({few} / {many}) | "
+             f"boundary + hierarchy s ({few} / {many}) | "
              f"total s ({few} / {many}) | <= {TARGET:g} |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     results = []
@@ -83,7 +84,8 @@ def main(argv=None) -> None:
             results.append((name, hierarchy, final, late, modal, [d.timings["modes"] for d in decs]))
             lines.append(
                 f"| {name} | {'yes' if hierarchy else 'no'} | {final:.3f} | {initial:.3f} | {a.n_parts} | "
-                f"{b.n_parts} | {a.timings['modes']:.2f} / {b.timings['modes']:.2f} | {modal[0]:.2f} / {modal[1]:.2f} | "
+                f"{b.n_parts} | {a.timings['modes']:.2f} / {b.timings['modes']:.2f} | "
+                f"{modal[0]:.2f} / {modal[1]:.2f} | "
                 f"{late[0]:.2f} / {late[1]:.2f} | {a.timings['total']:.1f} / {b.timings['total']:.1f} | "
                 f"{'yes' if final <= TARGET else '**no**'} |")
     lines += ["", f"Targets (issue 3): final 1 - RI between {few} and {many} initial parts <= {TARGET:g}; "

@@ -1,7 +1,7 @@
 """Hierarchical refinement (Sec. 6.3) and the merge of needless splits."""
 
 import numpy as np
-import scipy.sparse as sp
+import pytest
 
 from modalparts import Shape, decompose
 from modalparts.energy import arap_hessian, arap_operators
@@ -10,6 +10,7 @@ from modalparts.local_modes import part_forms
 from modalparts.metrics import rand_distance
 from modalparts.modes import compute_modes
 from modalparts.neighborhood import neighborhood
+from modalparts.pipeline import _lengths
 
 from shapes import agreement, capsule_chain
 
@@ -134,29 +135,20 @@ def _tree_ok(dec):
             and all(n["parent"] is None or n["parent"] in ids for n in dec.hierarchy))
 
 
-def test_a_given_count_is_kept_by_merging_whole_segments():
-    p, f, lab = capsule_chain(4)
-    free = decompose(Shape(p, f), initial_parts=2, rigging=False)
-    assert free.n_parts == 4  # the hierarchy alone leaves the count: the test can fail
-    dec = decompose(Shape(p, f), n_parts=2, rigging=False)
-    assert dec.n_parts == 2 and _tree_ok(dec)
-    # the merges join whole segments: each segment lies in one part
-    table = np.zeros((lab.max() + 1, 2))
+@pytest.mark.parametrize("segments, asked", [(4, 2), (3, 5)])
+def test_a_given_count_is_kept(segments, asked):
+    p, f, lab = capsule_chain(segments)
+    free = decompose(Shape(p, f), initial_parts=asked, rigging=False)
+    assert free.n_parts == segments  # the hierarchy alone leaves the count: the test can fail
+    dec = decompose(Shape(p, f), n_parts=asked, rigging=False)
+    assert dec.n_parts == asked and _tree_ok(dec)
+    table = np.zeros((segments, asked))  # segments x parts
     np.add.at(table, (lab, dec.labels), 1)
-    assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.95
-
-
-def test_a_given_count_is_kept_by_splitting_inside_segments():
-    p, f, lab = capsule_chain(3)
-    free = decompose(Shape(p, f), initial_parts=5, rigging=False)
-    assert free.n_parts == 3  # the hierarchy alone leaves the count: the test can fail
-    dec = decompose(Shape(p, f), n_parts=5, rigging=False)
-    assert dec.n_parts == 5 and _tree_ok(dec)
-    # the splits cut inside segments: each part lies in one segment
-    table = np.zeros((dec.n_parts, lab.max() + 1))
-    np.add.at(table, (dec.labels, lab), 1)
-    assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.95
-    assert len({int(x) for x in table.argmax(axis=1)}) == 3  # and every segment keeps a part
+    if asked < segments:  # the merges join whole segments: each segment lies in one part
+        assert (table.max(axis=1) / table.sum(axis=1)).min() >= 0.95
+    else:  # the splits cut inside segments: each part lies in one segment, and every segment keeps a part
+        assert (table.max(axis=0) / table.sum(axis=0)).min() >= 0.95
+        assert len({int(x) for x in table.argmax(axis=0)}) == segments
 
 
 def test_settle_count_keeps_forms_labels_and_tree_consistent():
@@ -164,8 +156,7 @@ def test_settle_count_keeps_forms_labels_and_tree_consistent():
     W = neighborhood(p, f)
     ops = arap_operators(p, W)
     U = compute_modes(arap_hessian(p, W, ops=ops), 40, points=p).vectors
-    c = W.tocoo()
-    lengths = sp.csr_matrix((np.linalg.norm(p[c.row] - p[c.col], axis=1), (c.row, c.col)), shape=W.shape)
+    lengths = _lengths(p, W)
     merged = np.minimum(lab, 2)  # segments 2 and 3 merged: two leaves share part 2
     for target in (2, 4):
         nodes = [Node(i, None, 0, None, int((lab == i).sum()), part=min(i, 2)) for i in range(4)]
