@@ -10,8 +10,11 @@ creases=False``):
 - ``1-RI``: our parts (``dec.labels``) vs the argmax of the artist weights, 1 - Rand index over
   vertices (target <= 0.15);
 - ``joints``: mean over the artist joints (``.tgf``) of the distance to our nearest joint, relative to
-  the bounding-box diagonal (target <= 5%); our joints = skeleton heads, and heads + the leaves' ends
-  (every joint of skeleton.bvh, End Sites included);
+  the bounding-box diagonal (target <= 5%). The ``.tgf`` lists the points of the artist's bone tree,
+  every bone's head and, for a bone without children, its end (the cow's hooves, tail tip and muzzle);
+  the like-for-like set of ours is the points of our bone tree: the heads and the leaves' ends, every
+  joint of skeleton.bvh with its End Sites (the measure the target is read on). The heads alone are
+  shown too, a stricter measure that needs a joint at each of the artist's bone ends;
 - posing (cow only, every ``poses/cow-k.obj``): per-part least-squares rigid transforms fitted to the
   posed mesh (``fit_bone_transforms(rest, posed, our labels)``), the rest mesh skinned with our weights
   (``pose_vertices``); mean and max vertex distance to the artist's posed mesh over the diagonal.
@@ -291,7 +294,9 @@ def pct(x):
 def report(rows, notes):
     print("## Our rig vs the artist rigs (rigs/)")
     print()
-    print("Targets: 1-RI <= 0.15; mean artist-joint to our nearest joint <= 5% of the bounding-box diagonal. "
+    print("Targets: 1-RI <= 0.15; mean artist-joint to our nearest joint <= 5% of the bounding-box diagonal, "
+          "read on the points of our bone tree (heads + leaf ends, as the .tgf lists the artist's heads and "
+          "leaf ends; heads alone shown too). "
           "Posing: mean over the cow's poses of the mean vertex error, max over the poses of the max error, "
           "both / diagonal.")
     print()

@@ -33,6 +33,17 @@ def test_chain_skeleton_is_the_chain(chain4):
             continue
         key = tuple(sorted((truth[j], truth[sk.parents[j]])))
         assert np.linalg.norm(sk.heads[j] - tj[key]) < 0.1
+    # the two end segments' bones end at the centre of their caps: on the axis, inside the
+    # surface (the farthest point, the pole, lies on it), at the far end
+    rings = p[:-2].reshape(-1, 16, 3).mean(axis=1)  # the tube's centreline (16 points a ring)
+    leaves = [j for j in range(4) if not (sk.parents == j).any()]
+    assert len(leaves) == 2
+    for j in leaves:
+        t = sk.tails[j]
+        assert np.linalg.norm(p[-2:] - t, axis=1).min() > 0.03
+        assert np.linalg.norm(rings - t, axis=1).min() < 0.03
+        reach = np.linalg.norm(p[dec.labels == j] - sk.heads[j], axis=1).max()
+        assert np.linalg.norm(t - sk.heads[j]) > 0.9 * reach
     # the dict form is a valid tree for the rig writers
     tree = joint_tree(sk.as_dict())
     assert tree.root == sk.root and len(tree.order) == 4

@@ -18,7 +18,8 @@ even when a head or a thigh is as large as the torso; on a chain it is the
 middle segment. Joint ``j``
 belongs to part ``j``: its head is where part ``j`` meets its parent (the root's
 head is its node), its tail is its only child's head, its node when it has
-several children, or for a leaf the part's point farthest from the head (the tip).
+several children, or for a leaf the centre of its tip (the cap one joint
+radius deep at its far end, :func:`_tip_centres`).
 On a shape of several pieces, each piece's tree is hung from the root of the
 largest piece at its own node (a joint that only carries the piece along).
 """
@@ -96,6 +97,31 @@ def _tree_centroid(T: sp.csr_matrix, start: int, size: np.ndarray) -> int:
     return int(best[np.argmax(size[best])])
 
 
+def _tip_centres(points: np.ndarray, labels: np.ndarray, heads: np.ndarray, parents: np.ndarray,
+                 g: sp.coo_matrix) -> np.ndarray:
+    """The centre of each part's tip, ``(J, 3)``: the barycentre of its points
+    within ``rho`` of its farthest extent from its head, ``rho`` the joint
+    ring's radius (the mean distance from the head of the part's points that
+    touch its parent; 0 for a part without one, whose tip is then its
+    farthest point). For a limb that is the cap at its end, and its centre
+    lies on the limb's axis, inside, where a rigger ends the bone: the
+    farthest point itself is on the surface, off the axis."""
+    J = len(heads)
+    r = np.linalg.norm(points - heads[labels], axis=1)
+    rows, cols = g.row, g.col
+    on_ring = np.zeros(len(points), bool)
+    has_parent = parents[labels[rows]] >= 0
+    on_ring[rows[has_parent & (labels[cols] == parents[labels[rows]])]] = True
+    cnt = np.bincount(labels[on_ring], minlength=J)
+    rho = np.bincount(labels[on_ring], weights=r[on_ring], minlength=J) / np.maximum(cnt, 1)
+    reach = np.zeros(J)
+    np.maximum.at(reach, labels, r)
+    cap = r >= reach[labels] - rho[labels]
+    n_cap = np.bincount(labels[cap], minlength=J)
+    tips = np.stack([np.bincount(labels[cap], weights=points[cap, c], minlength=J) for c in range(3)], axis=1)
+    return tips / np.maximum(n_cap, 1)[:, None]
+
+
 def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel: np.ndarray,
              graph: sp.spmatrix) -> Skeleton:
     """Patch graph, its MST (Eq. 16) and the joint hierarchy.
@@ -170,13 +196,12 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
         if parents[j] >= 0:
             children[parents[j]].append(j)
     tails = nodes.copy()
+    tips = _tip_centres(points, labels, heads, parents, g)
     for j in range(J):
         if len(children[j]) == 1:
             tails[j] = heads[children[j][0]]
         elif not children[j]:
-            pj = points[labels == j]
-            tip = pj[np.argmax(np.linalg.norm(pj - heads[j], axis=1))]
-            tails[j] = tip
+            tails[j] = tips[j]
         if np.linalg.norm(tails[j] - heads[j]) < 1e-9 * (np.ptp(points, axis=0).max() or 1.0):
             tails[j] = heads[j] + np.array([0.0, 0.0, 1e-3 * (np.ptp(points, axis=0).max() or 1.0)])
     edges = np.array([[parents[j], j] for j in order_all if parents[j] >= 0], np.int64).reshape(-1, 2)
