@@ -4,8 +4,10 @@
 
 For the cow and the cheburashka, with the automatic part count, with the artist's bone count
 (``n_parts`` = number of artist bones that carry weight), both with decompose's defaults (the
-hierarchy and the crease cuts), and with the automatic count without them (``hierarchy=False,
-creases=False``):
+hierarchy and the crease cuts), with the automatic count and then the user's refinement of the
+skeleton's root part (``modalparts refine OUT --part ROOT``: the body, which the hierarchy keeps whole
+on the cow; :func:`refine_root`), and with the automatic count without the hierarchy and the creases
+(``hierarchy=False, creases=False``):
 
 - ``1-RI``: our parts (``dec.labels``) vs the argmax of the artist weights, 1 - Rand index over
   vertices (target <= 0.15);
@@ -31,14 +33,18 @@ from __future__ import annotations
 
 import argparse
 import io
+import tempfile
 import time
 from contextlib import redirect_stdout
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 import modalparts as mp
+from modalparts.export.state import load_state, save_state
 from modalparts.metrics import rand_distance
+from modalparts.pipeline import rig_saved
 from modalparts.skinning import fit_bone_transforms, pose_vertices
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -165,17 +171,35 @@ def pose_errors(rest, posed, labels, weights, n, diag):
     return float(d.mean()), float(d.max())
 
 
+def refine_root(dec):
+    """``modalparts refine OUT --part ROOT`` on a fresh decomposition: the skeleton's root part (the
+    body) split with its own fields, the rig made again. The user control of the paper's Sec. 6.3
+    for a body the hierarchy keeps whole; returns the attributes :func:`evaluate` reads."""
+    with tempfile.TemporaryDirectory() as tmp:
+        save_state(Path(tmp) / "modes.npz", dec)
+        state = load_state(Path(tmp) / "modes.npz")
+    point_labels, _ = mp.refine_saved_part(state, int(dec.skeleton.root))
+    t = time.perf_counter()
+    skin, skel = rig_saved(state, point_labels)
+    return SimpleNamespace(labels=point_labels[state["vertex_map"]], skin_weights=skin, skeleton=skel,
+                           n_parts=int(point_labels.max()) + 1, timings={"rig": time.perf_counter() - t})
+
+
 def evaluate(name, shape, W_art, J_art, bones, poses, n_parts, notes, options=None):
     rest = shape.points
     diag = float(np.linalg.norm(np.ptp(rest, axis=0)))
     art_labels = np.argmax(W_art, axis=1)
     B = W_art.shape[1]
     t = time.perf_counter()
-    options = options or {}
+    options = dict(options or {})
+    then_refine = options.pop("refine_root", False)
     row = {"model": name, "requested": ("auto" if n_parts is None else str(n_parts))
-           + "".join(f", {'' if v else 'no '}{k}" for k, v in options.items())}
+           + "".join(f", {'' if v else 'no '}{k}" for k, v in options.items())
+           + (", then refine the root part" if then_refine else "")}
     try:
         dec = mp.decompose(shape, rng=0, n_parts=n_parts, **options)
+        if then_refine:
+            dec = refine_root(dec)
     except Exception as exc:  # the rig stage failed: keep the parts-only measures
         msg = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
         dec = mp.decompose(shape, rng=0, n_parts=n_parts, rigging=False, **options)
@@ -369,7 +393,8 @@ def main():
                 err = np.linalg.norm(pose_vertices(shape.points, W, A) - P, axis=1).max() / diag
                 notes.append(f"{name}: {stem}.obj = LBS of the artist weights with {stem}.Tmat up to {pct(err)} "
                              f"of the diagonal (max vertex)")
-        for n_parts, options in ((None, {}), (carry, {}), (None, {"hierarchy": False, "creases": False})):
+        for n_parts, options in ((None, {}), (carry, {}), (None, {"refine_root": True}),
+                                 (None, {"hierarchy": False, "creases": False})):
             print(f"[{name}] decompose n_parts={n_parts or 'auto'} {options or 'defaults'} ...", flush=True)
             rows.append(evaluate(name, shape, W, J, bones, poses if name == "cow" else [], n_parts, notes,
                                  options=options))
