@@ -167,3 +167,12 @@ def test_initial_parts_needs_the_hierarchy():
         decompose(shape, initial_parts=3, hierarchy=False)
     with pytest.raises(InputError, match="initial_parts"):
         decompose(shape, initial_parts=0)
+
+
+def test_a_round_capsule_is_one_part_at_any_scale_and_orientation():
+    """Its modes pair up in degenerate eigenspaces whose basis the eigensolver picks
+    arbitrarily; the result must not depend on it (it gave 3 parts at scale 1 and 1
+    part at 1000 or turned, before the weights were taken per eigenspace)."""
+    p, f, _ = capsule_chain(1, bend=0.0)
+    for q in (p, p * 1000.0, rigid_motion(p)):
+        assert decompose(Shape(q, f), rigging=False).n_parts == 1

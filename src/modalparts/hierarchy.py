@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .articulation import participation
+from .articulation import eigen_groups, group_end, participation
 from .clustering import cluster, label_pairs
 from .energy import ArapOperators, local_rigidity
 from .local_modes import LocalFields, local_fields, part_forms, reduced_eigenproblem, region_fields
@@ -104,7 +104,8 @@ def refine_part(
     kappa1 = float(lf.kappa[0])
     if stop is not None and kappa1 > stop:
         return np.where(region, 0, -1), kappa1
-    if max_participation is not None and participation(lf.rigidity[region, :1])[0] > max_participation:
+    if max_participation is not None and participation(_softest_errors(lf.rigidity[region], lf.kappa))[0] \
+            > max_participation:
         return np.where(region, 0, -1), kappa1
     data = fit_data(points, lf.fields, lf.articulation)
     rig = lf.rigidity @ lf.articulation
@@ -121,7 +122,7 @@ def nonrigid_fields(ops: ArapOperators, points: np.ndarray, U: np.ndarray, regio
     lf = local_fields(ops, U, region, A, S, n_fields=n_fields)
     if rigid_share <= 0 or not len(lf.kappa):
         return lf
-    keep = _nonrigid_on(points, lf.fields, region, rigid_share)
+    keep = _nonrigid_on(points, lf.fields, region, rigid_share, eigen_groups(lf.kappa))
     if keep.all():
         return lf
     a = lf.articulation[keep]
@@ -129,12 +130,14 @@ def nonrigid_fields(ops: ArapOperators, points: np.ndarray, U: np.ndarray, regio
                        lf.region)
 
 
-def _nonrigid_on(points: np.ndarray, Z: np.ndarray, region: np.ndarray, rigid_share: float) -> np.ndarray:
+def _nonrigid_on(points: np.ndarray, Z: np.ndarray, region: np.ndarray, rigid_share: float,
+                 groups: np.ndarray | None = None) -> np.ndarray:
     """Which fields (columns of `Z`, (3N, K)) no rigid motion of the region's points
-    explains up to `rigid_share` of their norm there (:func:`modalparts.rigid_fit.nonrigid_fraction`)."""
+    explains up to `rigid_share` of their norm there (:func:`modalparts.rigid_fit.nonrigid_fraction`;
+    with `groups`, a degenerate eigenspace's fields are kept or dropped together)."""
     idx = np.flatnonzero(region)
     K = Z.shape[1]
-    return nonrigid_fraction(points[idx], Z.reshape(-1, 3, K)[idx].reshape(-1, K)) >= rigid_share
+    return nonrigid_fraction(points[idx], Z.reshape(-1, 3, K)[idx].reshape(-1, K), groups) >= rigid_share
 
 
 def softest_participation(ops: ArapOperators, points: np.ndarray, U: np.ndarray, region: np.ndarray, A: np.ndarray,
@@ -146,12 +149,23 @@ def softest_participation(ops: ArapOperators, points: np.ndarray, U: np.ndarray,
     kappa, X = reduced_eigenproblem(A, S)
     if not len(kappa):
         return None
-    Z = region_fields(ops, U, region, X[:, :n_fields])
-    kept = np.flatnonzero(_nonrigid_on(points, Z, region, rigid_share))
+    m = group_end(kappa, n_fields)
+    Z = region_fields(ops, U, region, X[:, :m])
+    g = eigen_groups(kappa[:m])
+    kept = np.flatnonzero(_nonrigid_on(points, Z, region, rigid_share, g))
     if not len(kept):
         return None
-    E = local_rigidity(ops, Z[:, kept[:1]], mask=region)
-    return float(participation(E[region])[0])
+    first = kept[g[kept] == g[kept[0]]]  # the softest kept field's eigenspace
+    E = local_rigidity(ops, Z[:, first], mask=region)
+    return float(participation(_softest_errors(E[region], kappa[first]))[0])
+
+
+def _softest_errors(E: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+    """The Eq. 8 errors ``(n, 1)`` of the softest field: the mean over its
+    degenerate eigenspace's fields (columns of `E`, eigenvalues `kappa`), which
+    is the eigenspace's whatever basis the solver returned."""
+    g = eigen_groups(kappa)
+    return E[:, g == g[0]].mean(axis=1, keepdims=True)
 
 
 def hierarchical_refinement(

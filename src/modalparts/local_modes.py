@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from .articulation import articulation
+from .articulation import articulation, group_end
 from .energy import ArapOperators
 
 __all__ = ["LocalFields", "part_forms", "update_forms", "reduced_eigenproblem", "local_fields", "region_fields"]
@@ -186,12 +186,13 @@ def local_fields(
     """
     kappa, X = reduced_eigenproblem(A, S)
     if n_fields is not None:
-        kappa, X = kappa[:n_fields], X[:, :n_fields]
+        m = group_end(kappa, n_fields)  # a degenerate eigenspace is taken whole
+        kappa, X = kappa[:m], X[:, :m]
     region = np.asarray(region, bool)
     Z = U @ X if everywhere else region_fields(ops, U, region, X)
     if not with_articulation:
         return LocalFields(kappa, Z, np.ones(len(kappa)), None, region)
-    a, E = articulation(ops, Z, mask=region)
+    a, E = articulation(ops, Z, mask=region, values=kappa)
     return LocalFields(kappa, Z, a, E, region)
 
 

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
 from . import __version__
-from .articulation import articulation, weighted_rigidity
+from .articulation import articulation, group_end, weighted_rigidity
 from .boundary import kernels_and_supports, optimize_boundaries
 from .clustering import cluster, merge_small_parts
 from .creases import crease_normals, snap_to_creases
@@ -312,8 +312,9 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
     n_parts, max_parts, cluster_modes = params["n_parts"], params["max_parts"], params["cluster_modes"]
     refine, hierarchy, rigging = params["refine"], params["hierarchy"], params["rigging"]
     t = time.perf_counter()
-    a, E = articulation(ops, modes.vectors)
+    a, E = articulation(ops, modes.vectors, values=modes.values)
     nc = modes.n_modes if cluster_modes is None else min(cluster_modes, modes.n_modes)
+    nc = group_end(modes.values, nc)  # a degenerate eigenspace is taken whole
     rigidity = weighted_rigidity(E[:, :nc], a[:nc])
     data = fit_data(prep.points, modes.vectors[:, :nc], a[:nc])
     lengths = _lengths(prep.points, W)

@@ -135,14 +135,20 @@ def assigned_errors(data: FitData, X: np.ndarray, labels: np.ndarray) -> np.ndar
     return out
 
 
-def nonrigid_fraction(points: np.ndarray, U: np.ndarray) -> np.ndarray:
+def nonrigid_fraction(points: np.ndarray, U: np.ndarray, groups: np.ndarray | None = None) -> np.ndarray:
     """For each field (column of `U`, (3n, K), on `points` (n, 3)) the share of its
     squared norm that no linearized rigid motion of all the points explains:
-    0 for a field rigid on them, 1 for one orthogonal to every rigid motion."""
+    0 for a field rigid on them, 1 for one orthogonal to every rigid motion.
+    With `groups` (K,) (:func:`modalparts.articulation.eigen_groups`), each
+    field gets its eigenspace's share (the sums of the residuals and norms over
+    the group's fields), the same for any basis of it."""
     n = len(points)
     K = np.asarray(U).shape[1]
     data = fit_data(points, U, np.ones(K))
     X = fit_parts(data, np.zeros(n, np.int64), 1)[0]  # (6, K)
     fitted = X[:3].T[None] + np.cross(X[3:].T[None], data.P[:, None, :])  # (n, K, 3)
     resid = ((data.U - fitted.transpose(0, 2, 1)) ** 2).sum(axis=(0, 1))
-    return resid / np.maximum((data.U**2).sum(axis=(0, 1)), 1e-300)
+    norm = (data.U**2).sum(axis=(0, 1))
+    if groups is not None:
+        resid, norm = np.bincount(groups, weights=resid)[groups], np.bincount(groups, weights=norm)[groups]
+    return resid / np.maximum(norm, 1e-300)
