@@ -69,6 +69,20 @@ def test_several_components_remove_every_rigid_motion():
     assert (m.residuals <= 1e-8 * m.norm).all()
 
 
+@pytest.mark.parametrize("scale", [1e-9, 1.0, 1e9])
+def test_rigid_motions_at_any_scale(chain, scale):
+    """The energy does not see the scale, nor must the rigid null space: at 1e9 the
+    translations fell under the rank cut beside the rotations, and three rigid
+    motions were returned as the lowest modes."""
+    p, H = chain
+    Z = rigid_motions(p * scale, np.zeros(len(p), int))
+    assert Z.shape[1] == 6
+    np.testing.assert_allclose(Z.T @ Z, np.eye(6), atol=1e-10)
+    m = compute_modes(H, 10, points=p * scale)
+    assert m.nullity == 6 and m.values[0] > 1e-3 * m.values[-1]
+    np.testing.assert_allclose(m.values, compute_modes(H, 10, points=p).values, rtol=1e-8)
+
+
 def test_bad_parameters(chain):
     p, H = chain
     with pytest.raises(InputError, match="n_modes"):

@@ -99,13 +99,19 @@ def _sparsity_graph(H: sp.spmatrix) -> sp.csr_matrix:
 
 def rigid_motions(points: np.ndarray, labels: np.ndarray, *, tol: float = 1e-8) -> np.ndarray:
     """Orthonormal basis ``(3N, r)`` of the linearized rigid motions of every
-    component (``labels`` gives each point's component)."""
+    component (``labels`` gives each point's component). Each component's
+    offsets from its centroid are divided by their RMS length first, so that
+    rotations and translations weigh alike at any scale: in the input's units a
+    shape 1e9 across kept its translations 1e-9 below its rotations, under the
+    rank cut `tol`, and three rigid motions stayed in the modes."""
     points = np.asarray(points, dtype=np.float64)
     n = len(points)
     blocks = []
     for c in np.unique(labels):
         idx = np.flatnonzero(labels == c)
         q = points[idx] - points[idx].mean(axis=0)
+        rms = float(np.sqrt((q**2).sum(axis=1).mean()))
+        q = q / rms if rms > 0 else q
         basis = np.zeros((len(idx), 3, 6))
         basis[:, 0, 0] = basis[:, 1, 1] = basis[:, 2, 2] = 1.0
         for a in range(3):  # rotation about axis e_a: e_a x q
