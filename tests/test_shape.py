@@ -81,6 +81,10 @@ def test_bad_inputs(tmp_path):
         Shape(np.zeros((30, 2)))
     with pytest.raises(InputError, match="coincide"):
         prepare(Shape(np.ones((30, 3))))
+    t = np.linspace(0.0, 1.0, 40)
+    with pytest.raises(InputError, match="on a line"):
+        prepare(Shape(np.column_stack([t, 2 * t, 1e-9 * np.sin(9 * t)])))
+    prepare(Shape(np.column_stack([t, np.cos(7 * t), np.zeros_like(t)])))  # planar is a shape
     q = np.random.default_rng(0).random((30, 3))
     with pytest.raises(InputError, match="outside"):
         Shape(q, np.array([[0, 1, 99]]))

@@ -328,6 +328,9 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
         notes.append(f"merged {n_in - len(upoints)} duplicate vertices")
     if len(upoints) < MIN_POINTS:
         raise InputError(f"too few distinct points: {len(upoints)}, at least {MIN_POINTS} are needed")
+    spread = np.linalg.svd(upoints - upoints.mean(axis=0), compute_uv=False)
+    if spread[1] <= 1e-6 * spread[0]:  # a line has no surface: rotations about it cost nothing
+        raise InputError("degenerate geometry: the points lie on a line")
 
     faces = None
     if shape.faces is not None:
