@@ -39,3 +39,14 @@ def test_the_count_after_a_single_steep_step_gets_no_share_of_it():
     # a steep fall into 4, nothing into 5, the error rising after: the knee is 4
     counts, e = _curve([0.1, 0.1, 1.0, 0.0, -0.5, 0.1, 0.1])
     assert choose_count(counts, e)[0] == 4
+
+
+def test_a_curve_without_a_knee_keeps_the_first_count():
+    # an even fall (a sphere's): every score is the occam charge below zero-ish, no knee
+    counts, e = _curve([0.05] * 12)
+    assert choose_count(counts, e)[0] == 1
+    counts, e = _curve([0.05, 0.05, 0.2, 0.05, 0.05])  # a knee of 0.15 - 0.1 log 4 < 0.1
+    assert choose_count(counts, e)[0] == 1
+    assert choose_count(counts, e, min_knee=-np.inf)[0] == 4
+    # counts that start at 3 (three pieces): the first count, one part each
+    assert choose_count(counts + 2, e)[0] == 3

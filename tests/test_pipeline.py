@@ -176,3 +176,12 @@ def test_a_round_capsule_is_one_part_at_any_scale_and_orientation():
     p, f, _ = capsule_chain(1, bend=0.0)
     for q in (p, p * 1000.0, rigid_motion(p)):
         assert decompose(Shape(q, f), rigging=False).n_parts == 1
+
+
+def test_a_sphere_has_no_parts():
+    """Its error falls evenly with the count, with no knee (it was cut into 12 parts)."""
+    import trimesh
+
+    s = trimesh.creation.icosphere(subdivisions=3)
+    dec = decompose(Shape(np.asarray(s.vertices), np.asarray(s.faces)), rigging=False)
+    assert dec.n_parts == 1

@@ -238,7 +238,8 @@ def lloyd(
     return labels, seeds, assigned_errors(data, X, labels)
 
 
-def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0.1) -> tuple[int, np.ndarray]:
+def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0.1,
+                 min_knee: float = 0.1) -> tuple[int, np.ndarray]:
     """The count at the sharpest knee of ``log peak_error`` (Fig. 4).
 
     With ``y = log peak_error`` and the fall into count n ``d[n] = y[n-1] - y[n]``,
@@ -265,6 +266,12 @@ def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0
       doubles a bent chain, 0.15 halves a chain of 6.
 
     Ties go to the smaller count.
+
+    A curve without a knee has no count: when no score reaches `min_knee`
+    the first count is returned (one part per piece of the shape). A sphere's
+    error falls evenly with the count (best score 0.015) and it was cut into
+    12 parts; the weakest knee of the PSB, horse and rig models scores 0.23
+    (the teddy), the others 0.5-1.9.
     """
     y = np.log(np.maximum(peak_error, 1e-300))
     score = np.full(len(y), np.nan)
@@ -278,6 +285,8 @@ def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0
         score[1:-1] = fall[1:-1] - d[2:] - occam * np.log(n[1:-1])
     if np.all(np.isnan(score)):
         return int(counts[-1] if len(counts) < 2 else counts[np.argmin(peak_error)]), score
+    if np.nanmax(score) < min_knee:
+        return int(counts[0]), score
     return int(counts[int(np.nanargmax(score))]), score
 
 
