@@ -397,6 +397,7 @@ def cluster(
     error_quantile: float = 0.99,
     counted: np.ndarray | None = None,
     restarts: bool = True,
+    min_knee: float | None = 0.1,
 ) -> Clustering:
     """Greedy seeding, region growing and Lloyd iterations (Sec. 5.2).
 
@@ -449,6 +450,10 @@ def cluster(
         At every count, also relax the parts grown from the greedy seeds'
         own motions and keep the better (Lloyd stops in local minima);
         ``False`` halves the cost.
+    min_knee : float or None, default=0.1
+        With the automatic count, a curve whose best knee scores less keeps its
+        first count, one part per piece (:func:`choose_count`); None always
+        takes the best knee.
 
     Returns
     -------
@@ -465,7 +470,7 @@ def cluster(
         c = cluster(data.take(idx), rigidity[idx], graph[idx][:, idx], lengths[idx][:, idx], n_parts=n_parts,
                     max_parts=max_parts, iterations=iterations, seed_rule=seed_rule, coarse=coarse,
                     error_quantile=error_quantile, counted=None if counted is None else counted[idx],
-                    restarts=restarts)
+                    restarts=restarts, min_knee=min_knee)
 
         def lift(x, fill):
             out = np.full(n, fill, dtype=x.dtype)
@@ -527,7 +532,7 @@ def cluster(
     counts = np.array([r[0] for r in results])
     curve = csub if sample is not None else counted
     peak_error = np.array([_peak(r[3], r[1], curve, error_quantile) for r in results])
-    best, curv = choose_count(counts, peak_error)
+    best, curv = choose_count(counts, peak_error, min_knee=-np.inf if min_knee is None else min_knee)
     chosen = best if n_parts is None else int(counts[-1])
     k = int(np.flatnonzero(counts == chosen)[0])
     if sample is None:

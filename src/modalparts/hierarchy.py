@@ -109,8 +109,10 @@ def refine_part(
         return np.where(region, 0, -1), kappa1
     data = fit_data(points, lf.fields, lf.articulation)
     rig = lf.rigidity @ lf.articulation
+    # a region's split has its own tests (the gain, the participation): no knee rule here (with it,
+    # PSB 1 as a cloud lost a split and scored 0.163 against the humans instead of 0.111)
     cl = cluster(data, rig, graph, lengths, n_parts=n_parts, max_parts=max_parts, allowed=region,
-                 iterations=iterations, restarts=restarts, error_quantile=error_quantile)
+                 iterations=iterations, restarts=restarts, error_quantile=error_quantile, min_knee=None)
     return cl.labels, kappa1
 
 
