@@ -71,6 +71,7 @@ def test_default_output_folder_beside_input(tube_file, tmp_path):
         (["decompose", "{tube}", "--neighborhood", "cube"], "invalid choice"),
         (["decompose", "{tube}", "--neighborhood", "ring", "--radius", "-1"], "positive number"),
         (["decompose", "{tmp}/flat.off"], "zero area"),
+        (["decompose", "{tmp}/line.xyz"], "on a line"),
         (["decompose", "{tube}", "--stiffness", "{tmp}/missing.txt"], "no such stiffness file"),
         (["decompose", "{tube}", "--stiffness", "{tmp}/few.xyz"], "one value per input vertex"),
         (["decompose", "{tube}", "--initial-parts", "4", "--no-hierarchy"], "initial_parts"),
@@ -80,8 +81,9 @@ def test_bad_input_one_line_exit_2(tube_file, tmp_path, args, message):
     (tmp_path / "a.xyz").write_text("0 0 0\n" * 5 + "nan 1 2\n" + "1 2 3\n" * 10)
     (tmp_path / "a.foo").write_text("hello")
     (tmp_path / "few.xyz").write_text("0 0 0\n1 0 0\n0 1 0\n")
-    pts = "\n".join(f"{i} 0 0" for i in range(12))
-    (tmp_path / "flat.off").write_text(f"OFF\n12 2 0\n{pts}\n3 0 1 2\n3 3 4 5\n")
+    pts = "\n".join(f"{i} {i % 3} {i % 2}" for i in range(12))
+    (tmp_path / "flat.off").write_text(f"OFF\n12 2 0\n{pts}\n3 0 1 1\n3 3 4 4\n")  # faces of no area
+    (tmp_path / "line.xyz").write_text("".join(f"{i} {2 * i} 0\n" for i in range(12)))
     argv = [a.format(tmp=tmp_path, tube=tube_file) for a in args] + ["-o", str(tmp_path / "out")]
     r = subprocess.run([sys.executable, "-m", "modalparts", *argv], capture_output=True, text=True, timeout=300)
     assert r.returncode == 2, r.stderr
