@@ -185,3 +185,17 @@ def test_a_sphere_has_no_parts():
     s = trimesh.creation.icosphere(subdivisions=3)
     dec = decompose(Shape(np.asarray(s.vertices), np.asarray(s.faces)), rigging=False)
     assert dec.n_parts == 1
+
+
+def test_stray_points_of_a_cloud_leave_its_parts_alone():
+    """A scan's outliers, far from every other point: each would be tied to its 4 nearest
+    points across the gap (a capsule with 20 of them got a second part); they take the
+    part of their nearest point instead."""
+    p, lab = limb_star(4)
+    clean = decompose(Shape(p), creases=False, rigging=False)
+    far = np.random.default_rng(1).normal(0.0, 20.0, (20, 3))
+    dirty = decompose(Shape(np.vstack([p, far])), creases=False, rigging=False)
+    assert any("stray" in note for note in dirty.prepared.notes)
+    assert dirty.n_parts == clean.n_parts == 5
+    assert agreement(dirty.labels[: len(p)], clean.labels) >= 0.99
+    assert (dirty.labels[len(p):] >= 0).all()

@@ -347,6 +347,16 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
 
     # analysed vertices: referenced by faces and in large enough components
     keep = np.ones(len(upoints), bool)
+    if shape.faces is None and len(upoints) > 2 * MIN_POINTS:
+        # a cloud's stray points (a scan's outliers): the 8th neighbour 10 times farther than the
+        # median point's. The neighbourhood graph would join each to its 4 nearest points across the
+        # gap, long stiff sticks that the modes bend (20 such points around a capsule gave it a
+        # second part). Measured: the PSB, horse and rig models' vertices reach at most 4.0 times.
+        d8 = cKDTree(upoints).query(upoints, k=9)[0][:, -1]
+        stray = d8 > 10.0 * np.median(d8)
+        if stray.any():
+            notes.append(f"{int(stray.sum())} stray points (far from every other point): labelled by nearest point")
+            keep &= ~stray
     if faces is not None:
         used = np.zeros(len(upoints), bool)
         used[faces.ravel()] = True
