@@ -198,4 +198,7 @@ def test_stray_points_of_a_cloud_leave_its_parts_alone():
     assert any("stray" in note for note in dirty.prepared.notes)
     assert dirty.n_parts == clean.n_parts == 5
     assert agreement(dirty.labels[: len(p)], clean.labels) >= 0.99
-    assert (dirty.labels[len(p):] >= 0).all()
+    from scipy.spatial import cKDTree
+
+    _, nearest = cKDTree(p).query(far)  # each stray point takes its nearest point's part
+    np.testing.assert_array_equal(dirty.labels[len(p):], dirty.labels[nearest])

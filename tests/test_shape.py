@@ -85,6 +85,12 @@ def test_bad_inputs(tmp_path):
     with pytest.raises(InputError, match="on a line"):
         prepare(Shape(np.column_stack([t, 2 * t, 1e-9 * np.sin(9 * t)])))
     prepare(Shape(np.column_stack([t, np.cos(7 * t), np.zeros_like(t)])))  # planar is a shape
+    with pytest.raises(InputError, match="on a line"):  # a line with one stray point is a line
+        prepare(Shape(np.vstack([np.column_stack([t, 2 * t, 0 * t]), [[50.0, 50.0, 50.0]]])))
+    flat = np.random.default_rng(3).random((30, 3))
+    flat[:3] = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]  # a face on a line, the shape off it
+    with pytest.raises(InputError, match="zero area"):
+        prepare(Shape(flat, np.array([[0, 1, 2]])))
     q = np.random.default_rng(0).random((30, 3))
     with pytest.raises(InputError, match="outside"):
         Shape(q, np.array([[0, 1, 99]]))

@@ -72,7 +72,9 @@ def articulation(ops: ArapOperators, U: np.ndarray, *, mask: np.ndarray | None =
     """
     E = local_rigidity(ops, U, mask=mask)
     Ei = E if mask is None else E[mask]
-    if values is not None and len(values) == E.shape[1]:
+    if values is not None:
+        if len(values) != E.shape[1]:
+            raise ValueError(f"{len(values)} eigenvalues for {E.shape[1]} fields")
         g = eigen_groups(values)
         if g[-1] + 1 < len(g):  # some eigenspace holds several fields: the mean of their errors
             size = np.bincount(g)

@@ -328,9 +328,6 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
         notes.append(f"merged {n_in - len(upoints)} duplicate vertices")
     if len(upoints) < MIN_POINTS:
         raise InputError(f"too few distinct points: {len(upoints)}, at least {MIN_POINTS} are needed")
-    spread = np.linalg.svd(upoints - upoints.mean(axis=0), compute_uv=False)
-    if spread[1] <= 1e-6 * spread[0]:  # a line has no surface: rotations about it cost nothing
-        raise InputError("degenerate geometry: the points lie on a line")
 
     faces = None
     if shape.faces is not None:
@@ -350,10 +347,15 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
     if shape.faces is None and len(upoints) > 2 * MIN_POINTS:
         # a cloud's stray points (a scan's outliers): the 8th neighbour 10 times farther than the
         # median point's. The neighbourhood graph would join each to its 4 nearest points across the
-        # gap, long stiff sticks that the modes bend (20 such points around a capsule gave it a
-        # second part). Measured: the PSB, horse and rig models' vertices reach at most 4.0 times.
-        d8 = cKDTree(upoints).query(upoints, k=9)[0][:, -1]
+        # gap, long stiff sticks that the modes bend (20 outliers around a capsule gave it a second
+        # part). Measured: the PSB, horse and rig models' vertices reach at most 4.0 times. A cloud
+        # whose spacing varies more than tenfold would see its sparse region as stray: when more
+        # than `min_component` of the points (and 10) look stray, none is taken for one.
+        d8 = cKDTree(upoints).query(upoints, k=min(9, len(upoints)))[0][:, -1]
         stray = d8 > 10.0 * np.median(d8)
+        if stray.sum() > max(min_component * len(upoints), MIN_POINTS):
+            notes.append(f"{int(stray.sum())} points far from the others, too many to be stray: all analysed")
+            stray[:] = False
         if stray.any():
             notes.append(f"{int(stray.sum())} stray points (far from every other point): labelled by nearest point")
             keep &= ~stray
@@ -380,6 +382,10 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
             keep &= ~dropped
     if keep.sum() < MIN_POINTS:
         raise InputError(f"too few usable points: {int(keep.sum())}, at least {MIN_POINTS} are needed")
+    kept = upoints[keep]
+    spread = np.linalg.svd(kept - kept.mean(axis=0), compute_uv=False)
+    if spread[1] <= 1e-6 * spread[0]:  # a line has no surface: rotations about it cost nothing
+        raise InputError("degenerate geometry: the points lie on a line")
 
     kept_idx = np.flatnonzero(keep)
     new_of_merged = np.full(len(upoints), -1, np.int64)

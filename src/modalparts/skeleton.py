@@ -103,7 +103,8 @@ def _tip_centres(points: np.ndarray, labels: np.ndarray, heads: np.ndarray, pare
     within ``rho`` of its farthest extent from its head, ``rho`` the joint
     ring's radius (the mean distance from the head of the part's points that
     touch its parent; 0 for a part without one, whose tip is then its
-    farthest point). For a limb that is the cap at its end, and its centre
+    farthest point), at most the reach less ``rho`` (a stub shorter than two
+    radii would take in its ring and end at its middle). For a limb that is the cap at its end, and its centre
     lies on the limb's axis, inside, where a rigger ends the bone: the
     farthest point itself is on the surface, off the axis."""
     J = len(heads)
@@ -116,7 +117,8 @@ def _tip_centres(points: np.ndarray, labels: np.ndarray, heads: np.ndarray, pare
     rho = np.bincount(labels[on_ring], weights=r[on_ring], minlength=J) / np.maximum(cnt, 1)
     reach = np.zeros(J)
     np.maximum.at(reach, labels, r)
-    cap = r >= reach[labels] - rho[labels]
+    depth = np.clip(np.minimum(rho, reach - rho), 0.0, None)  # a stub shorter than two radii: not its ring
+    cap = r >= reach[labels] - depth[labels]
     n_cap = np.bincount(labels[cap], minlength=J)
     tips = np.stack([np.bincount(labels[cap], weights=points[cap, c], minlength=J) for c in range(3)], axis=1)
     return tips / np.maximum(n_cap, 1)[:, None]
