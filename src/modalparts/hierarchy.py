@@ -329,12 +329,15 @@ def split_gain(points: np.ndarray, region: np.ndarray, sub: np.ndarray, kappa1: 
     (the trace of their covariance), so that shrinking a uniformly soft region,
     which raises ``kappa_1`` like ``1 / s``, gains about 1. A child with fewer
     than two non-rigid fields (`child_kappa` None) is rigid: infinite gain."""
-    def spread(mask):
-        return float(points[mask].var(axis=0).sum())
-
-    base = kappa1 * spread(region)
-    return float(max(np.inf if kc is None else kc * spread(sub == c) / max(base, 1e-300)
+    base = kappa1 * _spread(points, region)
+    return float(max(np.inf if kc is None else kc * _spread(points, sub == c) / max(base, 1e-300)
                      for c, kc in enumerate(child_kappa)))
+
+
+def _spread(points: np.ndarray, mask: np.ndarray) -> float:
+    """The spread of the points in `mask`, the trace of their covariance: the scale
+    that makes ``kappa_1 * s`` free of a region's size (:func:`split_gain`)."""
+    return float(points[mask].var(axis=0).sum())
 
 
 def _pair_gain(points: np.ndarray, labels: np.ndarray, i: int, j: int, ku: float, A: np.ndarray, S: np.ndarray,
@@ -499,8 +502,7 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
     whole: set = set()  # parts that would not split
     while J < n_parts:
         kappa = [smallest_kappa(A[p], S[p]) for p in range(J)]
-        soft = [np.inf if kp is None else kp * float(points[labels == p].var(axis=0).sum())
-                for p, kp in enumerate(kappa)]
+        soft = [np.inf if kp is None else kp * _spread(points, labels == p) for p, kp in enumerate(kappa)]
         for p in sorted(range(J), key=lambda p: (soft[p], p)):
             region = labels == p
             if p in whole or region.sum() < 2 * min_points:

@@ -97,6 +97,14 @@ def _tree_centroid(T: sp.csr_matrix, start: int, size: np.ndarray) -> int:
     return int(best[np.argmax(size[best])])
 
 
+def _barycentres(points: np.ndarray, labels: np.ndarray, mask: np.ndarray, J: int):
+    """Per part (labels 0..J-1), the barycentre of its points in `mask` and their
+    count: ``((J, 3), (J,))``; a part with none gets the origin and count 0."""
+    cnt = np.bincount(labels[mask], minlength=J)
+    sums = np.stack([np.bincount(labels[mask], weights=points[mask, c], minlength=J) for c in range(3)], axis=1)
+    return sums / np.maximum(cnt, 1)[:, None], cnt
+
+
 def _tip_centres(points: np.ndarray, labels: np.ndarray, heads: np.ndarray, parents: np.ndarray,
                  g: sp.coo_matrix) -> np.ndarray:
     """The centre of each part's tip, ``(J, 3)``: the barycentre of its points
@@ -104,9 +112,10 @@ def _tip_centres(points: np.ndarray, labels: np.ndarray, heads: np.ndarray, pare
     ring's radius (the mean distance from the head of the part's points that
     touch its parent; 0 for a part without one, whose tip is then its
     farthest point), at most the reach less ``rho`` (a stub shorter than two
-    radii would take in its ring and end at its middle). For a limb that is the cap at its end, and its centre
-    lies on the limb's axis, inside, where a rigger ends the bone: the
-    farthest point itself is on the surface, off the axis."""
+    radii would take in its ring and end at its middle). For a limb that is
+    the cap at its end, and its centre lies on the limb's axis, inside, where
+    a rigger ends the bone: the farthest point itself is on the surface, off
+    the axis."""
     J = len(heads)
     r = np.linalg.norm(points - heads[labels], axis=1)
     rows, cols = g.row, g.col
@@ -118,10 +127,7 @@ def _tip_centres(points: np.ndarray, labels: np.ndarray, heads: np.ndarray, pare
     reach = np.zeros(J)
     np.maximum.at(reach, labels, r)
     depth = np.clip(np.minimum(rho, reach - rho), 0.0, None)  # a stub shorter than two radii: not its ring
-    cap = r >= reach[labels] - depth[labels]
-    n_cap = np.bincount(labels[cap], minlength=J)
-    tips = np.stack([np.bincount(labels[cap], weights=points[cap, c], minlength=J) for c in range(3)], axis=1)
-    return tips / np.maximum(n_cap, 1)[:, None]
+    return _barycentres(points, labels, r >= reach[labels] - depth[labels], J)[0]
 
 
 def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel: np.ndarray,
@@ -145,15 +151,9 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
     J = int(labels.max()) + 1
     size = np.bincount(labels, minlength=J)
     # nodes: kernel barycentres (the part's barycentre if its kernel is empty)
-    own = kernel == labels
-    cnt = np.bincount(labels[own], minlength=J).astype(float)
-    nodes = np.zeros((J, 3))
-    np.add.at(nodes, labels[own], points[own])
-    allsum = np.zeros((J, 3))
-    np.add.at(allsum, labels, points)
+    nodes, cnt = _barycentres(points, labels, kernel == labels, J)
     empty = cnt == 0
-    nodes[~empty] /= cnt[~empty, None]
-    nodes[empty] = allsum[empty] / np.maximum(size[empty], 1)[:, None]
+    nodes[empty] = _barycentres(points, labels, np.ones(len(labels), bool), J)[0][empty]
     # patch graph: parts adjacent along the neighbourhood graph; boundary midpoints
     g = sp.coo_matrix(graph)
     a, b = labels[g.row], labels[g.col]
