@@ -31,20 +31,23 @@ def test_backends_and_dense_agree(chain):
     vals = [compute_modes(H, 20, points=p, backend=b).values for b in available_backends()]
     for v in vals[1:]:
         assert np.allclose(v, vals[0], rtol=1e-8)
-    # a small shape goes through the dense path: same lowest values as the sparse one
+    # a small shape goes through the dense path: same lowest values as the sparse one. The
+    # round capsule's modes pair up, and one Lanczos run found 16 values two partners short
+    # (modes._missed_partners): for every count the sparse values must be the dense ones
     q, f, _ = capsule_chain(1, per_length=14, n_around=10)
     Hq = arap_hessian(q, neighborhood(q, f))
-    dense = compute_modes(Hq, 15, points=q)
-    assert dense.backend == "dense"
     import modalparts.modes as mm
 
-    old = mm.DENSE_LIMIT
-    mm.DENSE_LIMIT = 0
-    try:
-        sparse = compute_modes(Hq, 15, points=q)
-    finally:
-        mm.DENSE_LIMIT = old
-    assert np.allclose(dense.values, sparse.values, rtol=1e-8)
+    for n in (13, 15, 17):
+        dense = compute_modes(Hq, n, points=q)
+        assert dense.backend == "dense"
+        old = mm.DENSE_LIMIT
+        mm.DENSE_LIMIT = 0
+        try:
+            sparse = compute_modes(Hq, n, points=q)
+        finally:
+            mm.DENSE_LIMIT = old
+        np.testing.assert_allclose(sparse.values, dense.values, rtol=1e-8)
 
 
 def test_deterministic(chain):
@@ -89,3 +92,34 @@ def test_bad_parameters(chain):
         compute_modes(H, 0, points=p)
     with pytest.raises(InputError, match="backend"):
         compute_modes(H, 10, points=p, backend="magma")
+
+
+def test_the_cut_never_splits_a_degenerate_eigenspace():
+    """A round capsule's modes pair up with equal eigenvalues, and within a pair the
+    solver's basis is arbitrary. Cut inside a pair, the modes' span would depend on
+    how the capsule is turned; the pair is dropped whole, and the span of what is
+    kept turns with the capsule."""
+    from modalparts.articulation import eigen_groups
+    from modalparts.modes import whole_eigenspaces
+
+    assert whole_eigenspaces(np.array([1.0, 2.0, 2.0, 3.0]), 2) == 1
+    assert whole_eigenspaces(np.array([1.0, 2.0, 2.0, 3.0]), 3) == 3
+    assert whole_eigenspaces(np.array([2.0, 2.0, 2.0]), 2) == 2  # nothing would be left
+    assert whole_eigenspaces(np.array([1.0, 2.0]), 2) == 2  # nothing after the cut to compare with
+
+    p, f, _ = capsule_chain(1, bend=0.0)
+    W = neighborhood(p, f)
+    full = compute_modes(arap_hessian(p, W), 12, points=p)
+    g = eigen_groups(full.values)
+    n = int(np.flatnonzero((g[1:] == g[:-1]) & (g[:-1] > 0))[0]) + 1  # a cut after n modes splits a pair
+    t = np.deg2rad(40.0)
+    R = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(t), -np.sin(t)], [0.0, np.sin(t), np.cos(t)]])
+    R = R @ np.array([[np.cos(t), 0.0, np.sin(t)], [0.0, 1.0, 0.0], [-np.sin(t), 0.0, np.cos(t)]])
+    q = p @ R.T
+    a = compute_modes(arap_hessian(p, W), n, points=p)
+    b = compute_modes(arap_hessian(q, neighborhood(q, f)), n, points=q)
+    assert a.n_modes == b.n_modes == n - 1
+    Va = np.einsum("ij,njk->nik", R, a.vectors.reshape(len(p), 3, -1)).reshape(3 * len(p), -1)
+    # same span: the turned modes of the capsule lie in the span of the turned capsule's modes
+    residual = Va - b.vectors @ (b.vectors.T @ Va)
+    assert np.linalg.norm(residual, axis=0).max() < 1e-5

@@ -42,6 +42,7 @@ import scipy.sparse.linalg as spla
 from scipy.sparse import csgraph
 from threadpoolctl import ThreadpoolController, threadpool_limits
 
+from .articulation import DEGENERATE_RTOL, eigen_groups
 from .errors import InputError, SolverError, check_int
 
 __all__ = ["Modes", "compute_modes", "rigid_motions", "factorize", "available_backends"]
@@ -181,6 +182,77 @@ def _solver_blas_single_threaded():
     return controller.select(filepath=others).limit(limits=1)
 
 
+def _lanczos(H, shift, solve, B, k, rng, tol):
+    """The `k` eigenpairs of `H` nearest `shift` orthogonal to the orthonormal
+    columns `B`: ARPACK's shift-invert Lanczos on ``P (H - shift I)^-1 P``,
+    ``P`` the projector onto the complement of `B`, whose range ``solve`` inverts."""
+    dim = H.shape[0]
+
+    def opinv(x):
+        x = x - B @ (B.T @ x)
+        y = solve(x)
+        return y - B @ (B.T @ y)
+
+    op = spla.LinearOperator((dim, dim), matvec=opinv, dtype=np.float64)
+    v0 = rng.standard_normal(dim)
+    v0 -= B @ (B.T @ v0)
+    ncv = min(dim - B.shape[1], max(2 * k + 1, 20))
+    try:
+        return spla.eigsh(H, k=k, sigma=shift, which="LM", OPinv=op, v0=v0, ncv=ncv, tol=tol)
+    except spla.ArpackNoConvergence as exc:
+        raise SolverError(f"the eigensolver did not converge: {exc}") from None
+
+
+def _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol, *, check=4, rounds=4):
+    """Add the modes of degenerate eigenspaces that Lanczos missed.
+
+    From one start vector, a Lanczos iteration sees one direction of each
+    eigenspace in exact arithmetic; the others enter through rounding, and
+    ARPACK may stop before they do (a round capsule's 16 lowest modes came
+    back with two pairs short of a partner, two higher modes in their place).
+    So when the values found show a degenerate eigenspace at all (a shape
+    with a symmetry axis; a scan, or a mirror-symmetric model, shows none and
+    pays nothing), the iteration is run again orthogonally to what was found,
+    for `check` values; those below the largest found replace the largest,
+    until a round finds none.
+    """
+    k = len(vals)
+    for _ in range(rounds):
+        order = np.argsort(vals)
+        vals, vecs = vals[order], vecs[:, order]
+        if (np.bincount(eigen_groups(vals)) < 2).all():
+            break
+        B = np.hstack([Z, vecs])
+        n_check = min(check, H.shape[0] - B.shape[1] - 1)
+        if n_check < 1:
+            break
+        more, more_vecs = _lanczos(H, shift, solve, B, n_check, rng, tol)
+        lower = more < vals[-1] * (1 + DEGENERATE_RTOL)
+        if not lower.any():
+            break
+        log.info("modes: %d missed partner(s) of degenerate eigenspaces found", int(lower.sum()))
+        vals = np.concatenate([vals, more[lower]])
+        vecs = np.hstack([vecs, more_vecs[:, lower]])
+        order = np.argsort(vals)[:k]
+        vals, vecs = vals[order], vecs[:, order]
+    return vals, vecs
+
+
+def whole_eigenspaces(values: np.ndarray, n: int) -> int:
+    """How many of the ascending `values` to keep, at most `n`, so that the cut
+    does not split a degenerate eigenspace (:func:`~modalparts.articulation.eigen_groups`):
+    `n` when value ``n - 1`` and value ``n`` (the one after the cut, if given) differ,
+    else the start of their eigenspace, unless that would keep nothing."""
+    n = int(min(n, len(values)))
+    if n == len(values):
+        return n
+    g = eigen_groups(values[: n + 1])
+    if g[n - 1] != g[n]:
+        return n
+    start = int(np.searchsorted(g, g[n - 1], side="left"))
+    return start if start > 0 else n
+
+
 def _normalize_signs(V: np.ndarray) -> np.ndarray:
     """Make each column's largest-magnitude entry positive (deterministic signs)."""
     idx = np.argmax(np.abs(V.T), axis=1)  # rows of V.T are contiguous
@@ -220,7 +292,11 @@ def compute_modes(
         Symmetric positive semi-definite Hessian (:func:`arap_hessian`).
     n_modes : int, default=100
         Number of modes (the paper's ``N_t``). Clipped, with a warning, to
-        what a small shape has.
+        what a small shape has. Fewer come back when mode `n_modes` shares a
+        degenerate eigenspace with mode ``n_modes + 1`` (a round shape's
+        pairs): the cut never splits an eigenspace, whose basis the solver
+        picks arbitrarily, so that the span of the modes turns with the shape
+        (one extra mode is computed to tell).
     points : (N, 3) float64 or None, default=None
         Point positions, needed to build the rigid motions; without them the
         null space is found numerically (slower).
@@ -256,10 +332,11 @@ def compute_modes(
         log.warning("only %d non-trivial modes exist; computing %d", available, max(available - 1, 1))
         n_modes = max(available - 1, 1)
     hnorm = _spectral_norm(H, rng)
+    n_solve = n_modes + 1 if n_modes + 1 < available else n_modes  # one more, to see the eigenspace at the cut
     if dim <= DENSE_LIMIT:
         Q = sla.null_space(Z.T)
         vals, vecs = np.linalg.eigh(Q.T @ (H @ Q))
-        values, vectors = vals[:n_modes], Q @ vecs[:, :n_modes]
+        values, vectors = vals[:n_solve], Q @ vecs[:, :n_solve]
         backend_used = "dense"
     else:
         shift = -1e-7 * hnorm if sigma is None else float(sigma)
@@ -267,24 +344,15 @@ def compute_modes(
         with threadpool_limits(limits=1, user_api="blas"):
             solve, backend_used = factorize(A, backend)
         with _solver_blas_single_threaded():
-
-            def opinv(x):
-                x = x - Z @ (Z.T @ x)
-                y = solve(x)
-                return y - Z @ (Z.T @ y)
-
-            op = spla.LinearOperator((dim, dim), matvec=opinv, dtype=np.float64)
-            v0 = rng.standard_normal(dim)
-            v0 -= Z @ (Z.T @ v0)
-            ncv = min(available, max(2 * n_modes + 1, 20))
-            try:
-                vals, vecs = spla.eigsh(
-                    H, k=n_modes, sigma=shift, which="LM", OPinv=op, v0=v0, ncv=ncv, tol=tol
-                )
-            except spla.ArpackNoConvergence as exc:
-                raise SolverError(f"the eigensolver did not converge: {exc}") from None
+            vals, vecs = _lanczos(H, shift, solve, Z, n_solve, rng, tol)
+            vals, vecs = _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol)
         order = np.argsort(vals)
         values, vectors = vals[order], vecs[:, order]
+    keep = whole_eigenspaces(values, n_modes)
+    if keep < n_modes:
+        log.info("modes: %d kept of %d, so as not to cut the eigenspace that mode %d shares with mode %d",
+                 keep, n_modes, n_modes, n_modes + 1)
+    values, vectors = values[:keep], vectors[:, :keep]
     vectors = _normalize_signs(np.ascontiguousarray(vectors))
     residuals = np.linalg.norm(H @ vectors - vectors * values, axis=0)
     seconds = time.perf_counter() - t0
