@@ -203,18 +203,35 @@ def _lanczos(H, shift, solve, B, k, rng, tol):
         raise SolverError(f"the eigensolver did not converge: {exc}") from None
 
 
+def _lowest_left(H, solve, B, rng, *, block=16, steps=4) -> float:
+    """An upper bound on the lowest eigenvalue of `H` orthogonal to the columns
+    of `B` (orthonormal, spanning eigenvectors of `H`): the lowest Ritz value of
+    `steps` block inverse iterations from `block` random vectors."""
+    X = rng.standard_normal((H.shape[0], block))
+    for _ in range(steps):
+        X -= B @ (B.T @ X)
+        X = np.linalg.qr(solve(X))[0]
+    X = np.linalg.qr(X - B @ (B.T @ X))[0]
+    return float(np.linalg.eigvalsh(X.T @ (H @ X))[0])
+
+
 def _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol, *, check=4, rounds=4):
     """Add the modes of degenerate eigenspaces that Lanczos missed.
 
     From one start vector, a Lanczos iteration sees one direction of each
-    eigenspace in exact arithmetic; the others enter through rounding, and
-    ARPACK may stop before they do (a round capsule's 16 lowest modes came
-    back with two pairs short of a partner, two higher modes in their place).
-    So when the values found show a degenerate eigenspace at all (a shape
-    with a symmetry axis; a scan, or a mirror-symmetric model, shows none and
-    pays nothing), the iteration is run again orthogonally to what was found,
-    for `check` values; those below the largest found replace the largest,
-    until a round finds none.
+    eigenspace in exact arithmetic; the others enter only through rounding,
+    and ARPACK may stop before they do: a small round capsule's 18 lowest modes
+    came back one partner short, the next mode in its place. So when the
+    values found show a degenerate eigenspace at all (a shape with an axis of
+    symmetry; no measured scan or mirror-symmetric model shows one, and they
+    pay nothing), the complement of what was found is looked at with a few
+    block inverse iterations (:func:`_lowest_left`, multi-right-hand-side
+    solves: 0.1 s on a 4k-point capsule against 1.4 s for the modes). When it
+    holds a value below the largest eigenspace found, Lanczos is run there for
+    `check` values, those below replace the largest, and the look is repeated,
+    at most `rounds` times. The look is one-sided: a value it finds is a
+    missed partner for certain, but a partner just below the largest value
+    separates slowly and can stay unseen.
     """
     k = len(vals)
     for _ in range(rounds):
@@ -226,8 +243,12 @@ def _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol, *, check=4, round
         n_check = min(check, H.shape[0] - B.shape[1] - 1)
         if n_check < 1:
             break
+        if _lowest_left(H, solve, B, rng) >= vals[-1] * (1 - DEGENERATE_RTOL):
+            break
         more, more_vecs = _lanczos(H, shift, solve, B, n_check, rng, tol)
-        lower = more < vals[-1] * (1 + DEGENERATE_RTOL)
+        # a partner of the largest value found lies past the cut (whole_eigenspaces' concern):
+        # only values below the largest eigenspace found are missed partners
+        lower = more < vals[-1] * (1 - DEGENERATE_RTOL)
         if not lower.any():
             break
         log.info("modes: %d missed partner(s) of degenerate eigenspaces found", int(lower.sum()))
