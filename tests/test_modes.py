@@ -32,13 +32,14 @@ def test_backends_and_dense_agree(chain):
     for v in vals[1:]:
         assert np.allclose(v, vals[0], rtol=1e-8)
     # a small shape goes through the dense path: same lowest values as the sparse one. The
-    # round capsule's modes pair up, and one Lanczos run found 16 values two partners short
-    # (modes._missed_partners): for every count the sparse values must be the dense ones
+    # round capsule's modes pair up, and single-vector Lanczos returned 11, 12, 16 or 18 of them
+    # a partner short, the next mode in its place (modes._missed_partners): for every count
+    # the sparse values must be the dense ones
     q, f, _ = capsule_chain(1, per_length=14, n_around=10)
     Hq = arap_hessian(q, neighborhood(q, f))
     import modalparts.modes as mm
 
-    for n in (13, 15, 17):
+    for n in (11, 12, 16, 18):
         dense = compute_modes(Hq, n, points=q)
         assert dense.backend == "dense"
         old = mm.DENSE_LIMIT
@@ -48,6 +49,33 @@ def test_backends_and_dense_agree(chain):
         finally:
             mm.DENSE_LIMIT = old
         np.testing.assert_allclose(sparse.values, dense.values, rtol=1e-8)
+
+
+def test_lanczos_partners_missed_where_no_pair_looks_degenerate():
+    """A short wide capsule on the sparse path, as it comes: Lanczos found one mode of
+    its second pair and the next mode, so no pair looked degenerate; the lowest three
+    modes hold that whole pair."""
+    import scipy.linalg as sla
+
+    q, f, _ = capsule_chain(1, per_length=6, n_around=40, bend=0.0)
+    H = arap_hessian(q, neighborhood(q, f))
+    assert H.shape[0] > 1800  # not the dense path
+    Q = sla.null_space(rigid_motions(q, np.zeros(len(q), int)).T)
+    exact = np.linalg.eigvalsh(Q.T @ (H @ Q))[:3]
+    m = compute_modes(H, 3, points=q)
+    assert m.backend != "dense"
+    np.testing.assert_allclose(m.values, exact, rtol=1e-8)
+
+
+def test_which_shapes_can_have_degenerate_eigenspaces():
+    from modalparts.modes import may_be_degenerate
+
+    round_, _, _ = capsule_chain(1, bend=0.0)
+    bent, _, _ = capsule_chain(3)
+    one = np.zeros(len(round_), int)
+    assert may_be_degenerate(round_, one, 1)
+    assert not may_be_degenerate(bent, np.zeros(len(bent), int), 1)
+    assert may_be_degenerate(bent, np.zeros(len(bent), int), 2)  # identical pieces share their eigenvalues
 
 
 def test_deterministic(chain):

@@ -33,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -203,59 +204,79 @@ def _lanczos(H, shift, solve, B, k, rng, tol):
         raise SolverError(f"the eigensolver did not converge: {exc}") from None
 
 
-def _lowest_left(H, solve, B, rng, *, block=16, steps=4) -> float:
-    """An upper bound on the lowest eigenvalue of `H` orthogonal to the columns
-    of `B` (orthonormal, spanning eigenvectors of `H`): the lowest Ritz value of
-    `steps` block inverse iterations from `block` random vectors."""
-    X = rng.standard_normal((H.shape[0], block))
-    for _ in range(steps):
-        X -= B @ (B.T @ X)
-        X = np.linalg.qr(solve(X))[0]
-    X = np.linalg.qr(X - B @ (B.T @ X))[0]
-    return float(np.linalg.eigvalsh(X.T @ (H @ X))[0])
+def _lowest_left(H, solve, B, rng, scale, *, block=8, maxiter=12) -> float:
+    """The lowest eigenvalue of `H` orthogonal to the columns of `B` (orthonormal,
+    spanning eigenvectors of `H`), to residuals of ``1e-4 scale``: LOBPCG on that complement
+    with `block` random vectors and the factorization's solve as its
+    preconditioner (an exact inverse, so it converges in a few iterations
+    whatever the spread of the spectrum; the block makes the rate that of the
+    ``block + 1``-th value left, not of the second). Ritz values bound
+    eigenvalues from above, so a value it returns below another is a certain one."""
+    dim = H.shape[0]
+    X = rng.standard_normal((dim, block))
+    M = spla.LinearOperator((dim, dim), matvec=solve, matmat=solve, dtype=np.float64)
+    with warnings.catch_warnings():  # an unconverged run still returns its Ritz values, upper bounds
+        warnings.simplefilter("ignore")
+        lam = spla.lobpcg(H, X, M=M, Y=B, largest=False, maxiter=maxiter, tol=1e-4 * scale)[0]
+    return float(np.min(lam))
+
+
+def may_be_degenerate(points: np.ndarray, comp: np.ndarray, n_comp: int, *, rtol: float = 1e-3) -> bool:
+    """Whether the Hessian of a shape can have a degenerate eigenspace that is no accident:
+    when it has several pieces (identical pieces share every eigenvalue), or two of
+    its principal moments (the eigenvalues of the points' covariance) agree within
+    `rtol` of the largest. A degenerate eigenspace comes from a symmetry whose group
+    has an irreducible representation of dimension 2 or more, which takes a
+    rotation of order 3 or more; such a rotation makes the covariance round about
+    its axis. Mirror symmetries alone (a cow, a horse) have 1-dimensional ones only."""
+    if n_comp > 1:
+        return True
+    w = np.linalg.eigvalsh(np.cov(np.asarray(points, np.float64).T))
+    return bool((np.diff(w) <= rtol * max(w[-1], 1e-300)).any())
 
 
 def _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol, *, check=4, rounds=4):
-    """Add the modes of degenerate eigenspaces that Lanczos missed.
+    """Add the eigenpairs that Lanczos missed below the largest value found.
 
     From one start vector, a Lanczos iteration sees one direction of each
-    eigenspace in exact arithmetic; the others enter only through rounding,
-    and ARPACK may stop before they do: a small round capsule's 18 lowest modes
-    came back one partner short, the next mode in its place. So when the
-    values found show a degenerate eigenspace at all (a shape with an axis of
-    symmetry; no measured scan or mirror-symmetric model shows one, and they
-    pay nothing), the complement of what was found is looked at with a few
-    block inverse iterations (:func:`_lowest_left`, multi-right-hand-side
-    solves: 0.1 s on a 4k-point capsule against 1.4 s for the modes). When it
-    holds a value below the largest eigenspace found, Lanczos is run there for
-    `check` values, those below replace the largest, and the look is repeated,
-    at most `rounds` times. The look is one-sided: a value it finds is a
-    missed partner for certain, but a partner just below the largest value
-    separates slowly and can stay unseen.
+    degenerate eigenspace in exact arithmetic; the others enter only through
+    rounding, and ARPACK may stop before they do: a small round capsule's 18
+    lowest modes came back one partner short, the next mode in its place; a
+    review found more (a pair with neither member complete, so that the values
+    found look distinct; one of a 5-fold eigenspace of an icosphere missing, 6%
+    below the largest value). No test of the values found can tell, so the
+    complement of what was found is looked at: LOBPCG for its lowest value
+    (:func:`_lowest_left`). When that is below the largest eigenspace found,
+    Lanczos runs there for `check` values, those below replace the largest,
+    and the look is repeated, at most `rounds` times (a warning if that was
+    not enough). The look costs 1.6 s on a 20k-point horse (11 s of modes), so
+    :func:`compute_modes` runs it only for shapes that can have a degenerate
+    eigenspace (:func:`may_be_degenerate`).
     """
     k = len(vals)
     for _ in range(rounds):
         order = np.argsort(vals)
         vals, vecs = vals[order], vecs[:, order]
-        if (np.bincount(eigen_groups(vals)) < 2).all():
-            break
         B = np.hstack([Z, vecs])
         n_check = min(check, H.shape[0] - B.shape[1] - 1)
-        if n_check < 1:
-            break
-        if _lowest_left(H, solve, B, rng) >= vals[-1] * (1 - DEGENERATE_RTOL):
-            break
-        more, more_vecs = _lanczos(H, shift, solve, B, n_check, rng, tol)
+        if n_check < 1 or _lowest_left(H, solve, B, rng, vals[-1]) >= vals[-1] * (1 - DEGENERATE_RTOL):
+            return vals, vecs
+        try:
+            more, more_vecs = _lanczos(H, shift, solve, B, n_check, rng, tol)
+        except SolverError:
+            log.warning("modes: the search for missed modes did not converge; the modes found are kept")
+            return vals, vecs
         # a partner of the largest value found lies past the cut (whole_eigenspaces' concern):
         # only values below the largest eigenspace found are missed partners
         lower = more < vals[-1] * (1 - DEGENERATE_RTOL)
         if not lower.any():
-            break
-        log.info("modes: %d missed partner(s) of degenerate eigenspaces found", int(lower.sum()))
+            return vals, vecs
+        log.info("modes: %d missed eigenpair(s) found", int(lower.sum()))
         vals = np.concatenate([vals, more[lower]])
         vecs = np.hstack([vecs, more_vecs[:, lower]])
         order = np.argsort(vals)[:k]
         vals, vecs = vals[order], vecs[:, order]
+    log.warning("modes: %d rounds of search for missed modes did not finish; some may be missing", rounds)
     return vals, vecs
 
 
@@ -366,7 +387,8 @@ def compute_modes(
             solve, backend_used = factorize(A, backend)
         with _solver_blas_single_threaded():
             vals, vecs = _lanczos(H, shift, solve, Z, n_solve, rng, tol)
-            vals, vecs = _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol)
+            if may_be_degenerate(points, comp, n_comp):
+                vals, vecs = _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol)
         order = np.argsort(vals)
         values, vectors = vals[order], vecs[:, order]
     keep = whole_eigenspaces(values, n_modes)
