@@ -151,3 +151,15 @@ def test_the_cut_never_splits_a_degenerate_eigenspace():
     # same span: the turned modes of the capsule lie in the span of the turned capsule's modes
     residual = Va - b.vectors @ (b.vectors.T @ Va)
     assert np.linalg.norm(residual, axis=0).max() < 1e-5
+
+
+def test_most_of_the_modes_asked_for():
+    """ARPACK needs a Krylov space of 2 k + 1 vectors inside the non-rigid ones; asked for
+    nearly all modes of a shape just past the dense limit, it stopped with "no shifts could
+    be applied" (a traceback through the CLI). Such a shape is solved densely."""
+    p, f, _ = capsule_chain(1, per_length=30, n_around=16, bend=0.0)
+    H = arap_hessian(p, neighborhood(p, f))
+    assert H.shape[0] > 1800
+    m = compute_modes(H, 5000, points=p)
+    assert m.backend == "dense" and m.n_modes >= H.shape[0] - 12
+    assert (np.diff(m.values) >= 0).all() and (m.residuals <= 1e-8 * m.norm).all()

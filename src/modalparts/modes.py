@@ -49,7 +49,9 @@ from .errors import InputError, SolverError, check_int
 __all__ = ["Modes", "compute_modes", "rigid_motions", "factorize", "available_backends"]
 
 log = logging.getLogger(__name__)
+LOOK_BLOCK = 8  # vectors in the search for missed eigenpairs (modes._lowest_left)
 DENSE_LIMIT = 1800  # unknowns up to which a dense eigendecomposition is used
+DENSE_MAX = 6000  # ... and up to which it is used when most of the modes are asked for
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,9 +204,11 @@ def _lanczos(H, shift, solve, B, k, rng, tol):
         return spla.eigsh(H, k=k, sigma=shift, which="LM", OPinv=op, v0=v0, ncv=ncv, tol=tol)
     except spla.ArpackNoConvergence as exc:
         raise SolverError(f"the eigensolver did not converge: {exc}") from None
+    except spla.ArpackError as exc:
+        raise SolverError(f"the eigensolver failed: {exc}") from None
 
 
-def _lowest_left(H, solve, B, rng, scale, *, block=8, maxiter=12) -> float:
+def _lowest_left(H, solve, B, rng, scale, *, block=LOOK_BLOCK, maxiter=12) -> float:
     """The lowest eigenvalue of `H` orthogonal to the columns of `B` (orthonormal,
     spanning eigenvectors of `H`), to residuals of ``1e-4 scale``: LOBPCG on that complement
     with `block` random vectors and the factorization's solve as its
@@ -258,8 +262,13 @@ def _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol, *, check=4, round
         order = np.argsort(vals)
         vals, vecs = vals[order], vecs[:, order]
         B = np.hstack([Z, vecs])
-        n_check = min(check, H.shape[0] - B.shape[1] - 1)
-        if n_check < 1 or _lowest_left(H, solve, B, rng, vals[-1]) >= vals[-1] * (1 - DEGENERATE_RTOL):
+        left = H.shape[0] - B.shape[1]  # the dimension of the complement
+        n_check = min(check, left - 1)
+        if n_check < 1:
+            return vals, vecs
+        # LOBPCG needs room for its 3 blocks (scipy solves a small complement densely, without
+        # constraints); there, Lanczos looks at once
+        if left > 10 * LOOK_BLOCK and _lowest_left(H, solve, B, rng, vals[-1]) >= vals[-1] * (1 - DEGENERATE_RTOL):
             return vals, vecs
         try:
             more, more_vecs = _lanczos(H, shift, solve, B, n_check, rng, tol)
@@ -374,8 +383,17 @@ def compute_modes(
         log.warning("only %d non-trivial modes exist; computing %d", available, max(available - 1, 1))
         n_modes = max(available - 1, 1)
     hnorm = _spectral_norm(H, rng)
-    n_solve = n_modes + 1 if n_modes + 1 < available else n_modes  # one more, to see the eigenspace at the cut
-    if dim <= DENSE_LIMIT:
+    # ARPACK wants a Krylov space of 2 k + 1 vectors inside the non-rigid ones; asked for more,
+    # it stops with "no shifts could be applied": a shape small enough is solved densely, a
+    # larger one gets the modes that fit
+    dense = dim <= DENSE_LIMIT or (2 * n_modes + 3 > available and dim <= DENSE_MAX)
+    if not dense and 2 * n_modes + 3 > available:
+        fit = max((available - 3) // 2, 1)
+        log.warning("%d modes asked of %d non-trivial ones: the eigensolver computes %d", n_modes, available, fit)
+        n_modes = fit
+    # one more, to see the eigenspace at the cut
+    n_solve = min(n_modes + 1, available)
+    if dense:
         Q = sla.null_space(Z.T)
         vals, vecs = np.linalg.eigh(Q.T @ (H @ Q))
         values, vectors = vals[:n_solve], Q @ vecs[:, :n_solve]
