@@ -343,7 +343,8 @@ def compute_modes(
         Symmetric positive semi-definite Hessian (:func:`arap_hessian`).
     n_modes : int, default=100
         Number of modes (the paper's ``N_t``). Clipped, with a warning, to
-        what a small shape has. Fewer come back when mode `n_modes` shares a
+        what a small shape has, and beyond 6000 unknowns to the half of them
+        that ARPACK can hold. Fewer come back when mode `n_modes` shares a
         degenerate eigenspace with mode ``n_modes + 1`` (a round shape's
         pairs): the cut never splits an eigenspace, whose basis the solver
         picks arbitrarily, so that the span of the modes turns with the shape
