@@ -1,7 +1,8 @@
 """Princeton Segmentation Benchmark: modalparts against the human segmentations.
 
-    python benchmarks/psb.py DATA_DIR [--out DIR] [--models 1,81] [--parts auto|benchmark]
-                             [--reuse] [--markdown PATH] [--input mesh|cloud] [--[no-]hierarchy] [--[no-]creases]
+    python benchmarks/psb.py DATA_DIR [--out DIR] [--models 1,81] [--half odd|even] [--jobs N]
+                             [--parts auto|benchmark] [--reuse] [--markdown PATH] [--input mesh|cloud]
+                             [--[no-]hierarchy] [--[no-]creases] [--set KEY=VALUE ...]
 
 DATA_DIR is laid out like ../shared/data/psb-dev: ``off/<id>.off`` and
 ``seg/<id>/*.seg`` (the human segmentations), optionally ``nSeg-ByModel.txt``
@@ -15,16 +16,26 @@ and overall, modalparts and humans side by side, with seconds per model;
 written: a bar chart per measure over the categories, ``OUT/psb_<measure>.png``,
 and with ``--markdown`` the same tables in a Markdown file.
 ``--reuse`` scores existing ``OUT/seg/<id>.seg`` files instead of decomposing again.
+``--jobs N`` runs N models at a time (one BLAS thread each); ``--half odd`` keeps
+the odd ids (the half that thresholds are chosen on), ``--half even`` the other.
+``--set KEY=VALUE`` passes a keyword to ``decompose`` (a Python literal).
+``--modes-cache DIR`` keeps every model's modes in DIR, keyed by a hash of its
+Hessian, so that reruns which change only the later stages skip the eigensolve.
+Where ``../shared/peers/cgal_sdf/psb-wide.tsv`` scores a model, CGAL SDF's
+1 - Rand index is shown beside ours. ``OUT/rows.json`` keeps every figure.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
+import json
 import os
 import platform
 import shlex
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -56,6 +67,17 @@ CHARTS = (("cut_discrepancy", "Cut Discrepancy"), ("hamming", "Hamming Distance"
           ("lce", "Local Consistency Error"))
 
 
+CGAL_TSV = Path(__file__).resolve().parents[2] / "shared" / "peers" / "cgal_sdf" / "psb-wide.tsv"
+
+
+def cgal_scores() -> dict[int, float]:
+    """CGAL SDF's 1 - Rand index per model id, where the peer's table has it."""
+    if not CGAL_TSV.exists():
+        return {}
+    rows = [line.split("\t") for line in CGAL_TSV.read_text().splitlines()[1:] if line.strip()]
+    return {int(r[0]): float(r[2]) for r in rows}
+
+
 def category(model_id: int) -> str:
     return CATEGORIES[(model_id - 1) // 20] if 1 <= model_id <= 20 * len(CATEGORIES) else "other"
 
@@ -65,8 +87,10 @@ def say(text: str) -> None:
     sys.stderr.flush()
 
 
-def model_ids(data: Path, wanted: str | None) -> list[int]:
+def model_ids(data: Path, wanted: str | None, half: str | None = None) -> list[int]:
     have = sorted(int(p.stem) for p in (data / "off").glob("*.off") if p.stem.isdigit())
+    if half:
+        have = [i for i in have if i % 2 == (1 if half == "odd" else 0)]
     if not wanted:
         return have
     ids = [int(t) for t in wanted.split(",") if t.strip()]
@@ -81,8 +105,37 @@ def target_counts(data: Path) -> list[int]:
     return [int(t) for t in f.read_text().split()] if f.exists() else []
 
 
+def cache_modes(folder: Path) -> None:
+    """Make ``decompose`` load the modes of a Hessian seen before from `folder`, and save new ones there."""
+    import hashlib
+    import pickle
+
+    from modalparts import pipeline
+
+    solve = pipeline.compute_modes
+
+    def cached(H, n_modes=100, **kw):
+        h = hashlib.sha1()
+        for a in (H.indptr, H.indices, H.data):
+            h.update(a.tobytes())
+        h.update(repr((H.shape, n_modes, kw.get("backend"))).encode())
+        path = folder / f"{h.hexdigest()}.pkl"
+        if path.exists():
+            return pickle.loads(path.read_bytes())
+        modes = solve(H, n_modes, **kw)
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(pickle.dumps(modes))
+        tmp.replace(path)
+        return modes
+
+    pipeline.compute_modes = cached
+
+
 def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int], reuse: bool,
-              cloud: bool = False, options: dict | None = None) -> dict:
+              cloud: bool = False, options: dict | None = None, modes_cache: Path | None = None) -> dict:
+    if modes_cache is not None:
+        cache_modes(modes_cache)
     shape = load(data / "off" / f"{mid}.off")
     human_files = sorted((data / "seg" / str(mid)).glob("*.seg"))
     humans = [np.loadtxt(p, dtype=np.int64, ndmin=1) for p in human_files]
@@ -110,7 +163,7 @@ def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int]
     ours = evaluate(labels, shape.points, shape.faces, humans)
     human = leave_one_out(humans, shape.points, shape.faces) if len(humans) > 1 else None
     t_eval = time.perf_counter() - t
-    return {
+    return {"cgal": cgal_scores().get(mid),
         "id": mid, "category": category(mid), "faces": len(shape.faces), "parts": len(np.unique(labels)),
         "human_parts": float(np.median([len(np.unique(h)) for h in humans])), "n_humans": len(humans),
         "seconds": seconds, "eval_seconds": t_eval, "ours": ours, "human": human,
@@ -166,23 +219,36 @@ def mean_seconds(rows):
     return f"{s.mean():.1f}" if len(s) else "-"
 
 
+def mean_cgal(rows: list[dict]) -> str:
+    x = [r["cgal"] for r in rows if r.get("cgal") is not None]
+    return fmt(float(np.mean(x))) if len(x) == len(rows) and x else "-"
+
+
 def tables(rows: list[dict]) -> str:
     per_model = table(
-        ["model", "category", "faces", "parts", "human parts (median)", "humans", "decompose s", *measure_header()],
+        ["model", "category", "faces", "parts", "human parts (median)", "humans", "decompose s", *measure_header(),
+         "1-RI CGAL SDF"],
         [[str(r["id"]), r["category"], str(r["faces"]), str(r["parts"]), f"{r['human_parts']:g}", str(r["n_humans"]),
           "-" if not np.isfinite(r["seconds"]) else f"{r['seconds']:.1f}",
-          *measure_cells(r["ours"], r["human"])] for r in rows],
+          *measure_cells(r["ours"], r["human"]), fmt(r.get("cgal"))] for r in rows],
     )
     per_cat = table(
-        ["category", "models", "s / model", *measure_header()],
-        [[c, str(len(g)), mean_seconds(g), *measure_cells(mean_scores(g, "ours"), mean_scores(g, "human"))]
-         for c, g in group(rows)],
+        ["category", "models", "s / model", *measure_header(), "1-RI CGAL SDF"],
+        [[c, str(len(g)), mean_seconds(g), *measure_cells(mean_scores(g, "ours"), mean_scores(g, "human")),
+          mean_cgal(g)] for c, g in group(rows)],
     )
+    halves = [("odd ids", [r for r in rows if r["id"] % 2]), ("even ids", [r for r in rows if not r["id"] % 2])]
     overall = table(
-        ["", "models", "s / model", *measure_header()],
-        [["all models", str(len(rows)), mean_seconds(rows),
-          *measure_cells(mean_scores(rows, "ours"), mean_scores(rows, "human"))]],
+        ["", "models", "s / model", *measure_header(), "1-RI CGAL SDF"],
+        [[name, str(len(g)), mean_seconds(g), *measure_cells(mean_scores(g, "ours"), mean_scores(g, "human")),
+          mean_cgal(g)] for name, g in [("all models", rows), *halves] if g],
     )
+    cats = [(c, g) for c, g in group(rows) if all(r.get("cgal") is not None for r in g)]
+    ahead = sum(mean_scores(g, "ours")["rand_distance"] < float(np.mean([r["cgal"] for r in g])) for _, g in cats)
+    worst = sorted(rows, key=lambda r: -r["ours"]["rand_distance"])[:10]
+    overall += (f"\nAhead of CGAL SDF (1-RI) in {ahead} of {len(cats)} categories. Worst models (1-RI): "
+                + ", ".join(f"{r['id']} {r['ours']['rand_distance']:.3f} ({r['parts']} parts)" for r in worst)
+                + ".\n") if cats else ""
     return (
         "### Per model\n\n" + per_model
         + "\n### Per category (mean over its models)\n\n" + per_cat
@@ -248,25 +314,47 @@ def main(argv=None) -> int:
     ap.add_argument("--markdown", type=Path, metavar="PATH", help="also write the tables to this Markdown file")
     ap.add_argument("--input", choices=("mesh", "cloud"), default="mesh",
                     help="decompose the mesh, or its vertices alone as a point cloud (faces labelled from them)")
+    ap.add_argument("--modes-cache", type=Path, metavar="DIR", help="reuse the modes of a Hessian seen before")
+    ap.add_argument("--half", choices=("odd", "even"), help="only the odd (tuning) or the even (reporting) ids")
+    ap.add_argument("--jobs", type=int, default=1, help="models decomposed at a time (default 1)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a decompose keyword, VALUE a Python literal (repeatable)")
     add_flags(ap)
     args = ap.parse_args(argv)
     options = given(args)
+    for item in args.set:
+        key, _, value = item.partition("=")
+        try:
+            options[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            options[key] = value
     hierarchy = args.hierarchy is not False
     creases = args.creases is not False
     if not (args.data / "off").is_dir():
         raise SystemExit(f"psb.py: {args.data} has no off/ folder")
-    ids = model_ids(args.data, args.models)
+    ids = model_ids(args.data, args.models, args.half)
     (args.out / "seg").mkdir(parents=True, exist_ok=True)
     targets = target_counts(args.data)
     rows = []
     t0 = time.perf_counter()
-    for mid in ids:
-        r = run_model(args.data, args.out, mid, parts=args.parts, targets=targets, reuse=args.reuse,
-                      cloud=args.input == "cloud", options=options)
+    kw = {"parts": args.parts, "targets": targets, "reuse": args.reuse, "cloud": args.input == "cloud",
+          "options": options, "modes_cache": args.modes_cache}
+    if args.jobs > 1:
+        os.environ.update({k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")})
+        pool = ProcessPoolExecutor(args.jobs)
+        # the largest models first, so that the last ones to finish are short
+        order = sorted(ids, key=lambda m: -(args.data / "off" / f"{m}.off").stat().st_size)
+        futures = {mid: pool.submit(run_model, args.data, args.out, mid, **kw) for mid in order}
+        results = (futures[mid].result() for mid in ids)
+    else:
+        results = (run_model(args.data, args.out, mid, **kw) for mid in ids)
+    for r in results:
+        mid = r["id"]
         say(f"model {mid} ({r['category']}, {r['faces']} faces): {r['parts']} parts, decompose {fmt(r['seconds'])} s, "
             f"evaluation {r['eval_seconds']:.2f} s; 1-RI {fmt(r['ours']['rand_distance'])} "
             f"(humans {fmt(r['human']['rand_distance'] if r['human'] else None)})")
         rows.append(r)
+    (args.out / "rows.json").write_text(json.dumps(rows, indent=1, default=float))
     text = tables(rows)
     sys.stdout.write(text)
     pngs = charts(rows, args.out)
