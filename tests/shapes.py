@@ -159,3 +159,35 @@ def agreement(pred, truth):
     np.add.at(M, (p, t), 1)
     r, c = linear_sum_assignment(-M)
     return M[r, c].sum() / len(pred)
+
+
+def revolution(x, r, *, n_around=24):
+    """A closed surface of revolution about the x axis: rings of radius `r` at `x`
+    (both (M,), the first and last rings closed by poles). Returns ``points, faces``."""
+    a = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    rings = np.stack([np.repeat(x, n_around), np.outer(r, np.cos(a)).ravel(), np.outer(r, np.sin(a)).ravel()], 1)
+    pts = np.vstack([rings, [x[0] - 0.5 * (x[1] - x[0]), 0, 0], [x[-1] + 0.5 * (x[-1] - x[-2]), 0, 0]])
+    m = len(x)
+    idx = np.arange(m * n_around).reshape(m, n_around)
+    i0, i1 = idx[:-1], idx[1:]
+    j0, j1 = i0[:, np.r_[1:n_around, 0]], i1[:, np.r_[1:n_around, 0]]
+    faces = np.concatenate([np.stack([i0, j0, i1], -1).reshape(-1, 3), np.stack([j0, j1, i1], -1).reshape(-1, 3)])
+    p0, p1 = m * n_around, m * n_around + 1
+    faces = np.concatenate([faces, np.stack([np.full(n_around, p0), np.roll(idx[0], -1), idx[0]], 1),
+                            np.stack([np.full(n_around, p1), idx[-1], np.roll(idx[-1], -1)], 1)])
+    return pts, faces.astype(np.int64)
+
+
+def lollipop(*, stick=2.5, root=0.3, tip=0.15, n_rings=160, n_around=24):
+    """A ball of radius 1 at the origin with a stick along +x that tapers from
+    radius `root` where it leaves the ball (a concave fillet, x = 1) to `tip` at
+    its end (x = 1 + `stick`, a round cap). Returns ``points, faces``."""
+    end = 1.0 + stick
+    x = np.linspace(-1.0, end + tip, n_rings)[1:-1]
+    ball = np.sqrt(np.clip(1.0 - x**2, 0.0, None))
+    taper = root + (tip - root) * np.clip((x - 1.0) / stick, 0.0, 1.0)
+    rod = np.where(x <= end, taper, np.sqrt(np.clip(tip**2 - (x - end) ** 2, 0.0, None)))
+    rod = np.where(x < 0, 0.0, rod)
+    k = 30.0  # a smooth maximum: the fillet where the stick leaves the ball
+    r = np.log(np.exp(k * ball) + np.exp(k * rod) - 1.0 + 1e-12) / k
+    return revolution(x, np.maximum(r, 1e-3), n_around=n_around)

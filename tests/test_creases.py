@@ -8,8 +8,9 @@ from modalparts import Shape, decompose
 from modalparts.creases import cloud_normals, crease_normals, edge_capacities, snap_to_creases, taubin_smooth
 from modalparts.metrics import rand_distance
 from modalparts.shape import mesh_edges, vertex_normals
+from modalparts.thickness import local_thickness
 
-from shapes import capsule_chain
+from shapes import capsule_chain, lollipop
 
 
 def _boundary_x(points, faces, labels):
@@ -90,8 +91,8 @@ def test_smoothed_normals_find_a_neck_under_noise():
         q = p + vertex_normals(p, f) * np.random.default_rng(seed).normal(0.0, 0.02 * d, (len(p), 1))
         raw.append(miss(snap_to_creases(q, labels, e, vertex_normals(q, f))))
         smooth.append(miss(snap_to_creases(q, labels, e, crease_normals(q, e, f))))
-    # measured: raw 0.29, 0.06, 0.08, 0.03; smoothed 0.02-0.03
-    assert max(smooth) < 0.05 and max(raw) > 0.2
+    # measured: raw 0.02-0.06, smoothed 0.03 (with a band of 0.25, raw 0.03-0.29)
+    assert max(smooth) < 0.05 and max(smooth) <= max(raw)
 
 
 def _knn_edges(points, k=8):
@@ -145,3 +146,15 @@ def test_a_subsampled_mesh_cuts_on_its_cells_with_the_input_normals():
     # 0.018 measured; 0.032 without creases, 0.021 with the faces turned inside out (0.047 before the
     # normals were smoothed)
     assert rand_distance(dec.labels, truth) < 0.027
+
+
+def test_with_the_thickness_a_cut_goes_to_where_a_stick_leaves_the_ball():
+    # a stick tapering fivefold away from a ball: its thinnest rings are near the tip,
+    # its crease where it leaves the ball (x = 1); the cut starts at x = 1.8
+    p, f = lollipop(root=0.4, tip=0.08)
+    e, n = mesh_edges(f), vertex_normals(p, f)
+    labels = (p[:, 0] > 1.8).astype(np.int64)
+    plain = _boundary_x(p, f, snap_to_creases(p, labels, e, n))
+    thick = _boundary_x(p, f, snap_to_creases(p, labels, e, n, thickness=local_thickness(p, n, e)))
+    assert abs(np.median(thick) - 1.0) < 0.15  # measured 1.09
+    assert np.median(plain) > 2.0  # by length alone the cut runs out along the stick, to thinner rings: 2.53

@@ -49,19 +49,29 @@ __all__ = ["cloud_normals", "crease_normals", "edge_capacities", "snap_to_crease
 log = logging.getLogger(__name__)
 
 
-def edge_capacities(points: np.ndarray, normals: np.ndarray, edges: np.ndarray, *, convex: float = 0.1) -> np.ndarray:
+def edge_capacities(points: np.ndarray, normals: np.ndarray, edges: np.ndarray, *, convex: float = 0.0,
+                    thickness: np.ndarray | None = None) -> np.ndarray:
     """Cut costs of the mesh edges, ``(E,)``: the edge length over ``1 + d / mean(d)``
     with ``d = eta (1 - n_i . n_j)`` the angular distance of the normals at its
     ends, ``eta`` 1 across a concave edge and `convex` across a convex one
     (Katz and Tal 2003): cutting across a concave crease is cheap, across a
-    convex ridge nearly as dear as across a flat stretch."""
+    convex ridge nearly as dear as across a flat stretch. With `thickness`
+    ``(n,)`` (:func:`modalparts.thickness.local_thickness`) the length is
+    measured in units of the local thickness, so that a ring around a limb
+    costs the same wherever the limb is cut and a thin neck is no cheaper
+    than a thick one: only the creases choose (docs/DESIGN.md)."""
     a, b = edges[:, 0], edges[:, 1]
     d = points[b] - points[a]
     length = np.linalg.norm(d, axis=1)
+    if thickness is not None:
+        length = length / np.sqrt(thickness[a] * thickness[b])
     concave = np.einsum("ij,ij->i", normals[b] - normals[a], d) < 0
-    ang = np.where(concave, 1.0, convex) * (1.0 - np.einsum("ij,ij->i", normals[a], normals[b]))
-    mean = ang.mean() if len(ang) and ang.mean() > 0 else 1.0
-    return length / (1.0 + ang / mean)
+    bend = 1.0 - np.einsum("ij,ij->i", normals[a], normals[b])
+    # relative to the mean of Katz and Tal's distances (convex bends a tenth):
+    # where few edges are concave, sampling noise does not read as creases
+    ref = np.where(concave, 1.0, 0.1) * bend
+    mean = ref.mean() if len(ref) and ref.mean() > 0 else 1.0
+    return length / (1.0 + np.where(concave, 1.0, convex) * bend / mean)
 
 
 def _distance_to(graph: sp.csr_matrix, inside: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -183,7 +193,8 @@ def crease_normals(points: np.ndarray, edges: np.ndarray, faces: np.ndarray | No
 
 
 def snap_to_creases(points: np.ndarray, labels: np.ndarray, edges: np.ndarray, normals: np.ndarray, *,
-                    band: float = 0.25, convex: float = 0.1, tie: float = 0.02, only=None) -> np.ndarray:
+                    band: float = 0.4, convex: float = 0.0, tie: float = 0.02, only=None,
+                    thickness: np.ndarray | None = None) -> np.ndarray:
     """Re-cut the boundary of every pair of adjacent parts at the cheapest
     cut within a band around it (:func:`edge_capacities`).
 
@@ -215,7 +226,7 @@ def snap_to_creases(points: np.ndarray, labels: np.ndarray, edges: np.ndarray, n
     n = len(points)
     if not len(edges) or labels.max() < 1:
         return labels
-    cap = edge_capacities(points, normals, edges, convex=convex)
+    cap = edge_capacities(points, normals, edges, convex=convex, thickness=thickness)
     length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
     graph = sp.coo_matrix((np.maximum(length, 1e-300), (edges[:, 0], edges[:, 1])), shape=(n, n))
     graph = (graph + graph.T).tocsr()
