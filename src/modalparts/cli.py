@@ -50,11 +50,15 @@ def _positive_float(text):
 
 def _add_decompose_options(p):
     p.add_argument("-o", "--output", metavar="OUTDIR", help="output folder (default: <stem>_parts/ beside the input)")
-    p.add_argument("--parts", type=_positive_int, metavar="K", help="number of parts (default: automatic, Fig. 4)")
+    p.add_argument("--parts", type=_positive_int, metavar="K", help="number of parts (default: automatic, see --count)")
     p.add_argument("--initial-parts", type=_positive_int, metavar="K",
-                   help="Sec. 5's count, where the hierarchy starts (default: --parts, else automatic)")
+                   help="Sec. 5's count: the over-segmentation the merge starts from (default 14, or --parts if "
+                        "more), or with --count knee where the hierarchy starts")
+    p.add_argument("--count", choices=("support", "knee"), default="support",
+                   help="automatic count: 'support' over-segments and merges where no part boundary is likely "
+                        "(the default), 'knee' is the paper's (Fig. 4, Sec. 6.3)")
     p.add_argument("--max-parts", type=_positive_int, default=20, metavar="K",
-                   help="largest automatic count (default 20)")
+                   help="largest count of the knee (default 20)")
     p.add_argument("--modes", type=_positive_int, default=100, metavar="N", help="eigenmodes used (default 100)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument("--neighborhood", choices=KINDS, default="auto", help="neighbourhood kind (default auto)")
@@ -303,6 +307,7 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
         n_parts=args.parts,
         initial_parts=args.initial_parts,
         max_parts=args.max_parts,
+        count=args.count,
         neighborhood_kind=args.neighborhood,
         radius=args.radius,
         k=args.k,

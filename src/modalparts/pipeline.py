@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -26,22 +27,27 @@ from . import __version__
 from .articulation import articulation, group_end, weighted_rigidity
 from .boundary import kernels_and_supports, optimize_boundaries
 from .clustering import cluster, merge_small_parts
-from .creases import crease_normals, snap_to_creases
+from .creases import crease_normals, edge_capacities, snap_to_creases
 from .energy import arap_hessian, arap_operators
 from .errors import InputError, check_int
 from .hierarchy import hierarchical_refinement, refine_part, relabel_leaves, settle_count
 from .local_modes import part_forms, update_forms
+from .merge import OVERSEGMENT, boundary_measures, merge_parts, merge_tree
 from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
 from .rigid_fit import fit_data, fit_parts, local_errors
 from .shape import as_shape, mesh_edges, prepare, vertex_normals
 from .skeleton import Skeleton, skeleton
+from .thickness import local_thickness
 from .weights import association_weights
 
 __all__ = ["decompose", "refine_saved_part", "rig", "rig_saved", "face_labels_from_vertices"]
 
 log = logging.getLogger(__name__)
+
+#: how the part count is found (:func:`decompose`'s `count`)
+COUNTS = ("support", "knee")
 
 
 def face_labels_from_vertices(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -72,30 +78,19 @@ def _lengths(points: np.ndarray, W: sp.spmatrix) -> sp.csr_matrix:
 
 
 def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsampled) -> dict:
-    """The graph and band of :func:`modalparts.creases.snap_to_creases` on the
-    analysis `points`, as its keyword arguments ``edges`` ``(E, 2)``,
-    ``normals`` ``(n, 3)`` and ``band``.
+    """The graph, normals and thickness of :func:`modalparts.creases.snap_to_creases` on the
+    analysis `points`, as its keyword arguments ``edges`` ``(E, 2)``, ``normals`` ``(n, 3)``
+    and ``thickness`` ``(n,)``.
 
     A mesh cuts along its edges (for a subsample, its cells' adjacencies,
     `faces`) with the normals of its smoothed surface
     (:func:`modalparts.creases.crease_normals`; a subsample's faces turned to
     agree with the input's vertex normals averaged over each analysis point's
-    input vertices, `vertex_map`), in a band of 0.25 of the smaller part's
-    extent (the scan in snap_to_creases). A cloud cuts along its
-    neighbourhood graph `W` with unsmoothed normals, in a band of 0.3.
-
-    Why a cloud's band is wider: its graph is wider than a mesh's one-ring
-    (about 12 neighbours against 6), and its joints bend over a wider zone,
-    so its Sec. 6 boundaries lie farther out along a limb than the mesh's,
-    beyond the crease that a quarter of the extent reaches. Measured: PSB 1,
-    81 and 201 sampled as clouds against the humans 0.118 / 0.038 / 0.158
-    with 0.25, 0.121 / 0.038 / 0.058 with 0.3 (their meshes 0.080 / 0.032 /
-    0.063), so the cloud/mesh gap went from +0.046 to +0.014; 0.35 and 0.4
-    gave +0.018 and +0.021. The 9 PSB models as clouds of their vertices:
-    0.134 -> 0.132. The 0.3 was chosen on the three clouds that measure the
-    gap (the vertex clouds are a second, mixed check), and it follows the
-    input's kind, not its graph: a mesh analysed with a k-NN neighbourhood
-    keeps 0.25, untested."""
+    input vertices, `vertex_map`). A cloud cuts along its neighbourhood graph
+    `W` with unsmoothed normals (smoothing flattens a thin part whose radius
+    graph spans it from side to side). The thickness is
+    :func:`modalparts.thickness.local_thickness` with those normals (for a
+    cloud, whose normals' orientation is estimated, without trusting it)."""
     n = len(points)
     if input_faces is not None and faces is not None:
         reference = None
@@ -103,12 +98,12 @@ def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsamp
             vn = vertex_normals(input_points, input_faces, missing=0.0)  # unused vertices add nothing
             reference = np.stack([np.bincount(vertex_map, weights=vn[:, c], minlength=n) for c in range(3)], axis=1)
         edges = mesh_edges(faces)
-        return {"edges": edges, "normals": crease_normals(points, edges, faces, reference), "band": 0.25}
+        normals = crease_normals(points, edges, faces, reference)
+        return {"edges": edges, "normals": normals, "thickness": local_thickness(points, normals, edges)}
     g = sp.triu(sp.coo_matrix(W), k=1).tocoo()
     edges = np.unique(np.column_stack([g.row, g.col]).astype(np.int64), axis=0)
-    # no smoothing: a cloud's radius graph spans thin parts from side to side, and smoothing
-    # flattens them (PSB 201 as a cloud: 0.158 against the humans unsmoothed, 0.201 after 150 rounds)
-    return {"edges": edges, "normals": crease_normals(points, edges, iterations=0), "band": 0.3}
+    normals = crease_normals(points, edges, iterations=0)
+    return {"edges": edges, "normals": normals, "thickness": local_thickness(points, normals, edges, oriented=False)}
 
 
 def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarray, input_points: np.ndarray,
@@ -182,11 +177,12 @@ def decompose(
     hierarchy: bool = True,
     creases: bool = True,
     cluster_modes: int | None = 20,
+    count: str = "support",
     stiffness=None,
     rigging: bool = True,
     rng=0,
 ) -> Decomposition:
-    """Decompose a shape into near-rigid parts (Sections 4-5 of the paper).
+    """Decompose a shape into near-rigid parts (Sections 4-7 of the paper).
 
     Parameters
     ----------
@@ -194,22 +190,20 @@ def decompose(
     n_modes : int, default=100
         Non-trivial modes used (``N_t``).
     n_parts : int or None, default=None
-        Part count of the result; ``None`` picks it at the sharpest knee of
-        the error curve (Fig. 4), and the hierarchy settles it. Given, it is
-        Section 5's count too, and after the hierarchy its leaves are merged
-        or split until there are `n_parts`
-        (:func:`modalparts.hierarchy.settle_count`): the hierarchy alone
-        ends near the same count from any start, whatever was asked (the
-        cow asked for 15 parts gave 10). The count can fall short when no
-        part splits or a later stage empties one, and stay above it when
-        pieces of the shape cannot merge (logged).
+        Part count of the result; ``None`` finds it (see `count`). Given, the
+        merge stops at it (``count="support"``, starting from at least as
+        many parts), or the hierarchy's leaves are merged or split until
+        there are `n_parts` (``count="knee"``,
+        :func:`modalparts.hierarchy.settle_count`). The count can fall short
+        when a later stage empties a part, and stay above it when pieces of
+        the shape cannot merge (logged).
     initial_parts : int or None, default=None
-        Section 5's count, from which the hierarchy starts (default
-        `n_parts`, else the automatic count): the paper's Fig. 8b runs from
-        5 and from 12 (``benchmarks/count_independence.py``). Needs
-        `hierarchy` and `refine`.
+        Section 5's count: the over-segmentation that the merge starts from
+        (``count="support"``, default :data:`modalparts.merge.OVERSEGMENT`),
+        or where the hierarchy starts (``count="knee"``, default `n_parts`,
+        else the knee; needs `hierarchy` and `refine`).
     max_parts : int, default=20
-        Largest count tried when ``n_parts`` is None.
+        Largest count the knee is looked for among (``count="knee"``).
     neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"
     radius : float or None, default=None
         Ball radius for ``"radius"`` (default from the point spacing).
@@ -220,33 +214,35 @@ def decompose(
     backend : {"auto", "cholmod", "splu"}, default="auto"
         Sparse factorization of the eigensolver.
     cluster_modes : int or None, default=20
-        How many of the lowest modes drive the initial clustering (Sec. 5.2);
+        How many of the lowest modes drive the clustering (Sec. 5.2);
         ``None`` uses all (the paper). The boundary optimization uses the
-        span of all modes. See the module docstring for why.
+        span of all modes (module docstring).
+    count : {"support", "knee"}, default="support"
+        How the part count is found. ``"support"``: Sec. 5 over-segments,
+        Sec. 6.2 and the creases place the boundaries, then adjacent parts
+        merge while their boundary is more likely no part boundary than one
+        (:mod:`modalparts.merge`; not in the paper). ``"knee"``: the paper's
+        knee of the error curve (Fig. 4) and, with `hierarchy`, the
+        hierarchical refinement (Sec. 6.3). docs/DESIGN.md has the figures.
+        Without `hierarchy` or `refine` the count is the knee's.
     hierarchy : bool, default=True
-        Refine every part hierarchically (Sec. 6.3): a part is split with
-        its own fields while its ``kappa_1`` is below ``lambda_Nt``, its
-        softest field has a joint and the split stiffens it; then adjacent
-        parts whose union would stop the refinement are merged
-        (:func:`modalparts.hierarchy.hierarchical_refinement`). Without it
-        the result depends on the initial count (the horse from 5 and from
-        12 initial parts: 1 - RI 0.37 apart; with it 0.02).
+        The merge's tree (``count="support"``) or Sec. 6.3's refinement
+        (``count="knee"``, :func:`modalparts.hierarchy.hierarchical_refinement`);
+        without it, Sec. 5's knee and Sec. 6.2.
     creases : bool, default=True
         After Section 6 (with `refine`), move every boundary between two
-        parts onto the cheapest cut, across concave creases, within a band
-        around it (:func:`modalparts.creases.snap_to_creases`; not in the
-        paper). PSB dev 1 - Rand: 0.143 -> 0.096 with `hierarchy` (0.160 ->
-        0.120 without); the PSB models as clouds of their vertices 0.165 ->
-        0.132. A cloud's Sec. 6 boundaries lie farther from the creases, so
-        its band is wider (:func:`_crease_cut`).
+        parts onto the cheapest cut across concave creases within a band
+        around it, lengths counted in units of the local thickness
+        (:func:`modalparts.creases.snap_to_creases`; not in the paper).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
         decomposition should cut.
     refine : bool, default=True
         Section 6: optimize the boundaries between parts (Sec. 6.2) and, with
-        `hierarchy`, refine them (Sec. 6.3); ``False`` gives the initial
-        decomposition of Sec. 5.
+        ``count="knee"`` and `hierarchy`, refine them (Sec. 6.3).
+    rigging : bool, default=True
+        Association weights and skeleton (Sec. 7).
     rng : int or numpy.random.Generator, default=0
 
     Returns
@@ -262,6 +258,10 @@ def decompose(
     check_int(n_modes, "n_modes", 1)
     if n_parts is not None:
         check_int(n_parts, "n_parts", 1)
+    if count not in COUNTS:
+        raise InputError(f"unknown count {count!r}; choose one of {', '.join(COUNTS)}")
+    if not (hierarchy and refine):
+        count = "knee"  # the merge is the support count's hierarchy: without it, Sec. 5 counts
     if initial_parts is not None:
         check_int(initial_parts, "initial_parts", 1)
         if not (hierarchy and refine):
@@ -300,7 +300,7 @@ def decompose(
                   "max_parts": max_parts, "neighborhood": neighborhood_kind, "radius": radius, "k": k,
                   "max_points": max_points,
                   "backend": modes.backend, "refine": refine, "hierarchy": hierarchy, "creases": creases,
-                  "cluster_modes": cluster_modes,
+                  "cluster_modes": cluster_modes, "count": count,
                   "stiffness": stiffness is not None, "rigging": rigging, "seed": seed, "version": __version__}
         return _after_modes(shape, prep, W, ops, modes, params, timings, t_start)
     finally:
@@ -309,8 +309,7 @@ def decompose(
 
 def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_start: float) -> Decomposition:
     """Sections 5-7 on computed modes (called by :func:`decompose`, with its parameters in `params`)."""
-    n_parts, max_parts, cluster_modes = params["n_parts"], params["max_parts"], params["cluster_modes"]
-    refine, hierarchy, rigging = params["refine"], params["hierarchy"], params["rigging"]
+    n_parts, cluster_modes = params["n_parts"], params["cluster_modes"]
     t = time.perf_counter()
     a, E = articulation(ops, modes.vectors, values=modes.values)
     nc = modes.n_modes if cluster_modes is None else min(cluster_modes, modes.n_modes)
@@ -326,65 +325,21 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         # parts instead of 11 without this)
         near = prep.boundary | (np.asarray(sp.csr_matrix(W) @ prep.boundary.astype(np.float64)).ravel() > 0)
         counted = ~near
-    start = n_parts if params.get("initial_parts") is None else params["initial_parts"]
-    cl = cluster(data, rigidity, W, lengths, n_parts=start, max_parts=max_parts, counted=counted)
+    if params["count"] == "support":
+        # every piece of the file is over-segmented as it would be alone
+        start = params.get("initial_parts") or max(OVERSEGMENT * max(int(modes.n_components), 1), n_parts or 0)
+    else:
+        start = n_parts if params.get("initial_parts") is None else params["initial_parts"]
+    cl = cluster(data, rigidity, W, lengths, n_parts=start, max_parts=params["max_parts"], counted=counted)
     timings["clustering"] = time.perf_counter() - t
     log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
-
-    point_labels = cl.labels
-    boundary = None
-    forms = None  # U^T H_P U and U^T S_P U of the parts of `forms_labels`, shared by Sec. 6.2 and Sec. 7.1
-    if refine and cl.n_parts > 1:
-        t = time.perf_counter()
-        forms, forms_labels = part_forms(ops, modes.vectors, cl.labels, cl.n_parts), cl.labels
-        point_labels, sup, groups = optimize_boundaries(ops, prep.points, modes.vectors, a, cl.labels, W,
-                                                        cluster_modes=nc, forms=forms, data=data)
-        boundary = {"supports": sup, "groups": groups}
-        timings["boundary"] = time.perf_counter() - t
-        changed = int(np.count_nonzero(point_labels != cl.labels))
-        log.info("boundary: %d patch groups, %d points moved, %.2f s", len(groups), changed, timings["boundary"])
-    # parts of a seed alone, or emptied by a re-clustering, join their neighbours
-    point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
-    nodes = None  # the hierarchy's tree
-    if hierarchy and refine:
-        t = time.perf_counter()
-        if forms is not None:
-            forms = update_forms(ops, modes.vectors, *forms, forms_labels, point_labels)
-        point_labels, nodes, forms = hierarchical_refinement(
-            ops, prep.points, modes.vectors, float(modes.values[nc - 1]), point_labels, W, lengths, cluster_modes=nc,
-            forms=forms,
-        )
-        if n_parts is not None and int(point_labels.max()) + 1 != n_parts:
-            before = point_labels
-            point_labels, *settled = settle_count(ops, prep.points, modes.vectors, point_labels, W, lengths, n_parts,
-                                                  forms=forms, nodes=nodes, cluster_modes=nc)
-            forms = tuple(settled)
-            log.info("hierarchy: %d parts settled to %d", int(before.max()) + 1, int(point_labels.max()) + 1)
-        forms_labels = point_labels
-        if point_labels.max() > 0:
-            # the boundaries between leaves of different parents, or of merged
-            # leaves, were never optimized together: Sec. 6.2 once more
-            point_labels, _, _ = optimize_boundaries(ops, prep.points, modes.vectors, a, point_labels, W,
-                                                     cluster_modes=nc, forms=forms, data=data)
-            point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
-            relabel_leaves(nodes, forms_labels, point_labels)
-        timings["hierarchy"] = time.perf_counter() - t
-        log.info("hierarchy: %d parts, %d nodes, %.2f s", int(point_labels.max()) + 1, len(nodes),
-                 timings["hierarchy"])
-    if params.get("creases") and refine and point_labels.max() > 0:
-        t = time.perf_counter()
-        before = point_labels
-        point_labels = snap_to_creases(prep.points, point_labels, **_crease_cut(
-            shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W, prep.subsampled))
-        point_labels = merge_small_parts(point_labels, W, _min_part_size(len(prep.points)))
-        if nodes is not None:
-            relabel_leaves(nodes, before, point_labels)
-        timings["creases"] = time.perf_counter() - t
-        log.info("creases: %d points moved, %.2f s", int(np.count_nonzero(before != point_labels)),
-                 timings["creases"])
-    tree = None if nodes is None else [n.as_dict() for n in nodes]
+    stage = _Stage(shape, prep, W, ops, modes, a, nc, data, lengths, timings)
+    if params["count"] == "support":
+        point_labels, boundary, tree, forms, forms_labels = _support_parts(stage, cl, params)
+    else:
+        point_labels, boundary, tree, forms, forms_labels = _knee_parts(stage, cl, params)
     skin = skel = None
-    if rigging:
+    if params["rigging"]:
         t = time.perf_counter()
         if forms is not None:  # only the points whose part changed since are recomputed
             forms = update_forms(ops, modes.vectors, *forms, forms_labels, point_labels)
@@ -416,6 +371,122 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         parameters=params,
         timings=timings,
     )
+
+
+@dataclass(frozen=True)
+class _Stage:
+    """What the stages after the clustering share (built by :func:`_after_modes`)."""
+
+    shape: object
+    prep: object
+    W: sp.csr_matrix
+    ops: object
+    modes: object
+    a: np.ndarray
+    nc: int
+    data: object
+    lengths: sp.csr_matrix
+    timings: dict
+
+    def crease_cut(self) -> dict:
+        p = self.prep
+        return _crease_cut(self.shape.points, self.shape.faces, p.points, p.faces, p.vertex_map, self.W, p.subsampled)
+
+    def small_merged(self, labels: np.ndarray) -> np.ndarray:
+        return merge_small_parts(labels, self.W, _min_part_size(len(self.prep.points)))
+
+    def optimize(self, labels: np.ndarray, forms=None):
+        """Sec. 6.2 on `labels`: ``(labels, supports, groups)``."""
+        return optimize_boundaries(self.ops, self.prep.points, self.modes.vectors, self.a, labels, self.W,
+                                   cluster_modes=self.nc, forms=forms, data=self.data)
+
+
+def _support_parts(st: _Stage, cl, params: dict):
+    """The automatic count by merging (:mod:`modalparts.merge`): Sec. 6.2 on the
+    over-segmentation `cl`, its boundaries onto the creases, the merge, the
+    creases once more. Returns what :func:`_after_modes` needs:
+    ``(labels, boundary, tree, forms, forms_labels)``."""
+    P, timings = st.prep.points, st.timings
+    labels, boundary = cl.labels, None
+    if params["refine"] and cl.n_parts > 1:
+        t = time.perf_counter()
+        labels, sup, groups = st.optimize(labels)
+        boundary = {"supports": sup, "groups": groups}
+        timings["boundary"] = time.perf_counter() - t
+    labels = st.small_merged(labels)
+    t = time.perf_counter()
+    cut = st.crease_cut()
+    if params["creases"] and labels.max() > 0:
+        labels = st.small_merged(snap_to_creases(P, labels, **cut))
+    timings["creases"] = time.perf_counter() - t
+    t = time.perf_counter()
+    cost = edge_capacities(P, cut["normals"], cut["edges"], thickness=cut["thickness"])
+    n_leaves = int(labels.max()) + 1
+    leaf_sizes = np.bincount(labels[labels >= 0], minlength=n_leaves)
+    labels, merges = merge_parts(st.ops, P, st.modes.vectors, labels,
+                                 boundary_measures(P, cut["edges"], cost, cut["thickness"]), n_parts=params["n_parts"])
+    if params["creases"] and merges and labels.max() > 0:
+        snapped = st.small_merged(snap_to_creases(P, labels, **cut))
+        if snapped.max() == labels.max():  # a part emptied by the re-cut keeps its old boundary
+            labels = snapped
+    timings["hierarchy"] = time.perf_counter() - t
+    log.info("merge: %d parts into %d, %.2f s", n_leaves, int(labels.max()) + 1, timings["hierarchy"])
+    return labels, boundary, merge_tree(n_leaves, merges, leaf_sizes, labels), None, None
+
+
+def _knee_parts(st: _Stage, cl, params: dict):
+    """The paper's count: Sec. 5's knee (`cl`), Sec. 6.2, the hierarchy of Sec. 6.3
+    with its stop rules, the user's count settled, the creases. Returns what
+    :func:`_after_modes` needs: ``(labels, boundary, tree, forms, forms_labels)``."""
+    n_parts, refine, hierarchy = params["n_parts"], params["refine"], params["hierarchy"]
+    ops, U, P, W, nc, timings = st.ops, st.modes.vectors, st.prep.points, st.W, st.nc, st.timings
+    point_labels, boundary = cl.labels, None
+    forms = forms_labels = None  # U^T H_P U and U^T S_P U of the parts of `forms_labels`
+    if refine and cl.n_parts > 1:
+        t = time.perf_counter()
+        forms, forms_labels = part_forms(ops, U, cl.labels, cl.n_parts), cl.labels
+        point_labels, sup, groups = st.optimize(cl.labels, forms)
+        boundary = {"supports": sup, "groups": groups}
+        timings["boundary"] = time.perf_counter() - t
+        changed = int(np.count_nonzero(point_labels != cl.labels))
+        log.info("boundary: %d patch groups, %d points moved, %.2f s", len(groups), changed, timings["boundary"])
+    # parts of a seed alone, or emptied by a re-clustering, join their neighbours
+    point_labels = st.small_merged(point_labels)
+    nodes = None  # the hierarchy's tree
+    if hierarchy and refine:
+        t = time.perf_counter()
+        if forms is not None:
+            forms = update_forms(ops, U, *forms, forms_labels, point_labels)
+        point_labels, nodes, forms = hierarchical_refinement(
+            ops, P, U, float(st.modes.values[nc - 1]), point_labels, W, st.lengths, cluster_modes=nc, forms=forms,
+        )
+        if n_parts is not None and int(point_labels.max()) + 1 != n_parts:
+            before = point_labels
+            point_labels, *settled = settle_count(ops, P, U, point_labels, W, st.lengths, n_parts, forms=forms,
+                                                  nodes=nodes, cluster_modes=nc)
+            forms = tuple(settled)
+            log.info("hierarchy: %d parts settled to %d", int(before.max()) + 1, int(point_labels.max()) + 1)
+        forms_labels = point_labels
+        if point_labels.max() > 0:
+            # the boundaries between leaves of different parents, or of merged
+            # leaves, were never optimized together: Sec. 6.2 once more
+            point_labels, _, _ = st.optimize(point_labels, forms)
+            point_labels = st.small_merged(point_labels)
+            relabel_leaves(nodes, forms_labels, point_labels)
+        timings["hierarchy"] = time.perf_counter() - t
+        log.info("hierarchy: %d parts, %d nodes, %.2f s", int(point_labels.max()) + 1, len(nodes),
+                 timings["hierarchy"])
+    if params.get("creases") and refine and point_labels.max() > 0:
+        t = time.perf_counter()
+        before = point_labels
+        point_labels = st.small_merged(snap_to_creases(P, point_labels, **st.crease_cut()))
+        if nodes is not None:
+            relabel_leaves(nodes, before, point_labels)
+        timings["creases"] = time.perf_counter() - t
+        log.info("creases: %d points moved, %.2f s", int(np.count_nonzero(before != point_labels)),
+                 timings["creases"])
+    tree = None if nodes is None else [n.as_dict() for n in nodes]
+    return point_labels, boundary, tree, forms, forms_labels
 
 
 def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max_parts: int = 8):

@@ -1,0 +1,182 @@
+"""Parts merged where their boundary is no part boundary (not in the paper).
+
+The automatic count. Sec. 5 over-segments the shape into more parts than it
+has (`OVERSEGMENT`), Sec. 6.2 and the crease cuts place every boundary, and
+then adjacent parts are merged, one pair at a time, while some boundary is
+more likely no part boundary than one. Three measures of a boundary between
+parts i and j say how likely it is a part boundary; each is free of the
+shape's scale and of its sampling:
+
+- *crease*: the mean concavity factor of the cut's edges (Katz and Tal's
+  ``1 / (1 + d / mean d)`` of :func:`modalparts.creases.edge_capacities`),
+  weighted by their length in units of the local thickness: 1 across a flat
+  or convex stretch, small along a concave crease (the minima rule);
+- *thickness change*: ``|median log t_i - median log t_j|`` of the two parts'
+  local thickness (:mod:`modalparts.thickness`): a limb leaves a body;
+- *participation* of the union's softest field that is not rigid on it
+  (Eq. 13, :func:`modalparts.hierarchy.softest_participation`): near 1 when it
+  bends the union all along, no joint between the two; low when its
+  deformation gathers at a joint.
+
+``P(boundary) = 1 / (1 + exp(-(w . x + b)))`` with the weights `SUPPORT`,
+fitted by logistic regression on the boundaries of the odd ids of
+psb-wide against the human segmentations (docs/DESIGN.md, "The automatic
+count: over-segment, then merge"). The pair least likely a boundary merges
+first; the merges form the hierarchy (a binary tree over the parts of the
+over-segmentation).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .hierarchy import softest_participation
+from .local_modes import part_forms
+
+__all__ = ["OVERSEGMENT", "SUPPORT", "BoundaryMeasures", "boundary_measures", "boundary_probability", "merge_parts",
+           "merge_tree"]
+
+log = logging.getLogger(__name__)
+
+#: the parts of the over-segmentation that the merge starts from
+OVERSEGMENT = 14
+
+#: (crease, thickness change, participation) weights and the intercept of P(boundary)
+SUPPORT = (-5.62, 0.77, -8.33, 9.91)
+
+
+@dataclass(frozen=True)
+class BoundaryMeasures:
+    """What :func:`boundary_measures` computes once per shape: per edge of the cut
+    graph its concavity-weighted cost and its thickness-normalized length, and
+    per point the log thickness."""
+
+    edges: np.ndarray  # (E, 2)
+    cost: np.ndarray  # (E,) edge_capacities with the thickness
+    length: np.ndarray  # (E,) edge length over the thickness there
+    log_thickness: np.ndarray  # (n,)
+
+
+def boundary_measures(points: np.ndarray, edges: np.ndarray, cost: np.ndarray,
+                      thickness: np.ndarray) -> BoundaryMeasures:
+    """The per-edge and per-point inputs of the crease and thickness measures.
+
+    `cost` is :func:`modalparts.creases.edge_capacities` of `edges` with
+    `thickness` (so the crease measure reads the same cuts the creases stage makes)."""
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    t = np.asarray(thickness, np.float64)
+    length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    length = length / np.sqrt(t[edges[:, 0]] * t[edges[:, 1]])
+    return BoundaryMeasures(edges, np.asarray(cost, np.float64), length, np.log(t))
+
+
+def boundary_probability(x: np.ndarray, weights=SUPPORT) -> np.ndarray:
+    """P(boundary) of the measures `x` ``(P, 3)`` (crease, thickness change, participation)."""
+    w = np.asarray(weights[:3], np.float64)
+    return 1.0 / (1.0 + np.exp(-(np.asarray(x, np.float64) @ w + weights[3])))
+
+
+def _pair_measures(bm: BoundaryMeasures, labels: np.ndarray, ops, points, U, A, S, cache: dict):
+    """The adjacent pairs ``(P, 2)`` of `labels` and their measures ``(P, 3)``; a
+    pair's measures are kept in `cache` under the two parts' contents."""
+    e = bm.edges
+    J = int(labels.max()) + 1
+    a, b = labels[e[:, 0]], labels[e[:, 1]]
+    cross = (a != b) & (a >= 0) & (b >= 0)
+    lo, hi = np.minimum(a[cross], b[cross]), np.maximum(a[cross], b[cross])
+    keys, inv = np.unique(lo * J + hi, return_inverse=True)
+    pairs = np.column_stack([keys // J, keys % J])
+    crease = np.bincount(inv, weights=bm.cost[cross]) / np.maximum(np.bincount(inv, weights=bm.length[cross]), 1e-300)
+    order = np.argsort(labels, kind="stable")
+    sorted_labels = labels[order]
+    start = np.searchsorted(sorted_labels, np.arange(J + 1))
+    median = np.array([np.median(bm.log_thickness[order[start[k]:start[k + 1]]]) for k in range(J)])
+    x = np.empty((len(pairs), 3))
+    for q, (i, j) in enumerate(pairs.tolist()):
+        # a part is known by its first point and its size (labels move, contents do not)
+        key = (int(order[start[i]]), int(start[i + 1] - start[i]), int(order[start[j]]), int(start[j + 1] - start[j]))
+        if key not in cache:
+            share = softest_participation(ops, points, U, (labels == i) | (labels == j), A[i] + A[j], S[i] + S[j],
+                                          n_fields=8)
+            cache[key] = 1.0 if share is None else share
+        x[q] = (crease[q], abs(median[i] - median[j]), cache[key])
+    return pairs, x
+
+
+def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: BoundaryMeasures, *,
+                n_parts: int | None = None, forms=None, weights=SUPPORT):
+    """Merge adjacent parts, the pair least likely a part boundary first.
+
+    Parameters
+    ----------
+    ops : ArapOperators
+    points : (n, 3) float64
+    U : (3n, K) float64   the global modes (their span gives each union's fields, Eq. 13)
+    labels : (n,) int64   parts 0..J-1 (-1: none)
+    bm : BoundaryMeasures
+    n_parts : int or None, default=None
+        Merge until this many parts are left; None: while some pair's
+        P(boundary) is below 0.5.
+    forms : ((J, K, K), (J, K, K)) or None   the parts' reduced matrices, if known
+    weights : (4,) the model of :func:`boundary_probability`
+
+    Returns
+    -------
+    labels : (n,) int64   0..L-1, in the order of the input's ids
+    merges : list of (i, j, p)   part ids at the time of each merge (j into i) and its P(boundary)
+    """
+    labels = np.asarray(labels, np.int64).copy()
+    J = int(labels.max()) + 1
+    A, S = part_forms(ops, U, labels, J) if forms is None else (forms[0].copy(), forms[1].copy())
+    cache: dict = {}
+    merges = []
+    while labels.max() > 0 and (n_parts is None or labels.max() + 1 > n_parts):
+        pairs, x = _pair_measures(bm, labels, ops, points, U, A, S, cache)
+        if not len(pairs):
+            break
+        p = boundary_probability(x, weights)
+        k = int(np.argmin(p))
+        if n_parts is None and p[k] >= 0.5:
+            break
+        i, j = (int(v) for v in pairs[k])
+        log.debug("merge: parts %d and %d (crease %.2f, thickness change %.2f, participation %.2f): P %.2f",
+                  i, j, *x[k], p[k])
+        merges.append((i, j, float(p[k])))
+        labels[labels == j] = i
+        labels[labels > j] -= 1
+        A[i] += A[j]
+        S[i] += S[j]
+        A, S = np.delete(A, j, axis=0), np.delete(S, j, axis=0)
+    return labels, merges
+
+
+def merge_tree(n_leaves: int, merges: list, leaf_sizes, labels: np.ndarray) -> list[dict]:
+    """The hierarchy of the merges, nodes in the fields of :class:`modalparts.hierarchy.Node`
+    (``id, parent, depth, kappa1, size, part, gain``) and ``children`` and ``p``
+    (the merge's P(boundary)). Nodes 0..n_leaves-1 are the parts of the
+    over-segmentation (`leaf_sizes`), each merge adds one; the nodes that are
+    the final parts (`labels`) carry ``part`` and those below them ``-1``: the
+    finer cuts the merge undid, which a user can take back (``refine``)."""
+    nodes = [{"id": k, "parent": None, "children": [], "p": None, "size": int(leaf_sizes[k])} for k in range(n_leaves)]
+    alive = list(range(n_leaves))  # node of each current part id
+    for i, j, p in merges:
+        kids = [alive[i], alive[j]]
+        node = {"id": len(nodes), "parent": None, "children": kids, "p": p,
+                "size": nodes[kids[0]]["size"] + nodes[kids[1]]["size"]}
+        for c in kids:
+            nodes[c]["parent"] = node["id"]
+        nodes.append(node)
+        alive[i] = node["id"]
+        del alive[j]
+    final = np.bincount(np.asarray(labels)[np.asarray(labels) >= 0], minlength=len(alive))
+    for node in nodes:
+        node.update(depth=0, kappa1=None, part=-1, gain=None)
+    for part, k in enumerate(alive):  # the final boundaries moved once more (creases): their sizes
+        nodes[k].update(part=part, size=int(final[part]))
+    for node in reversed(nodes):  # parents come after their children
+        for c in node["children"]:
+            nodes[c]["depth"] = node["depth"] + 1
+    return nodes
