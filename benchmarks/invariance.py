@@ -1,0 +1,129 @@
+"""Invariances of the parts (issue 17) on psb-wide models: mirror, pieces, mesh vs cloud, start, perturbations.
+
+    python benchmarks/invariance.py [--data ../shared/data] [--per-category 2] [--jobs 2]
+                                    [--max-points 5000] [--cloud-points 100000] [--modes-cache DIR]
+
+Models: the first ``--per-category`` ids of every category of ``psb-wide/ids.txt`` (20 by default). Each
+is decomposed (automatic count, no rig) as given and
+- ``mirror``: reflected through x = 0 (faces turned), labels compared vertex by vertex;
+- ``cloud``: ``--cloud-points`` points sampled evenly from its surface, no faces; labels carried to the
+  mesh's vertices by nearest sample;
+- ``start10``, ``start20``: from ``initial_parts=10`` and ``20`` instead of the default over-segmentation
+  (14); a start below a shape's count caps it (the merge only merges);
+- ``noise``, ``holes``, ``resample``: ``benchmarks/robustness.py``'s ``noise-1`` (1% of the diagonal along
+  the normals), ``holes`` and ``resample`` (one half 4x denser), seeded by the model id;
+- ``pieces``: written into one file with the next model of the list, side by side 10% of the larger
+  diagonal apart, with twice ``--max-points`` (each piece as finely analysed as alone); each piece's
+  labels against the model decomposed alone.
+Each score is 1 - Rand index (``modalparts.metrics.rand_distance``) between the two label sets over the
+mesh's vertices; targets (issue 17): mirror <= 0.02, pieces <= 0.02, cloud <= 0.05, start <= 0.05,
+perturbations <= 0.08.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+TARGETS = {"mirror": 0.02, "pieces": 0.02, "cloud": 0.05, "start10": 0.05, "start20": 0.05, "noise": 0.08,
+           "holes": 0.08, "resample": 0.08}
+
+
+def _load(data: Path, mid: int):
+    import modalparts as mp
+
+    return mp.load(data / "psb-wide" / "off" / f"{mid}.off")
+
+
+def _run(shape, options: dict, **kw):
+    import modalparts as mp
+
+    return mp.decompose(shape, rigging=False, **options, **kw)
+
+
+def one_model(data: Path, mid: int, partner: int, options: dict, cloud_points: int, cache) -> dict:
+    """Every comparison of one model (and its pair with `partner`)."""
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    import modalparts as mp
+    from modalparts.metrics import rand_distance
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import robustness
+
+    if cache is not None:
+        from psb import cache_modes
+
+        cache_modes(cache)
+    shape = _load(data, mid)
+    p, f = shape.points, shape.faces
+    base = _run(shape, options)
+    row = {"id": mid, "parts": base.n_parts}
+    mirrored = _run(mp.Shape(p * [-1.0, 1.0, 1.0], f[:, ::-1]), options)
+    row["mirror"] = rand_distance(mirrored.labels, base.labels)
+    samples, _ = trimesh.sample.sample_surface_even(trimesh.Trimesh(p, f, process=False), cloud_points, seed=0)
+    cloud = _run(mp.Shape(np.asarray(samples, np.float64)), options)
+    row["cloud"] = rand_distance(cloud.labels[cKDTree(samples).query(p)[1]], base.labels)
+    row["cloud_parts"] = cloud.n_parts
+    for start in (10, 20):
+        row[f"start{start}"] = rand_distance(_run(shape, options, initial_parts=start).labels, base.labels)
+    model = robustness.Model(str(mid), data, shape)
+    for name, maker in (("noise", "noise-1"), ("holes", "holes"), ("resample", "resample")):
+        perturbed = robustness.MAKERS[maker](model, np.random.default_rng(mid))
+        compared, carried = robustness.carry(model, perturbed, _run(perturbed.shape, options).labels)
+        row[name] = rand_distance(carried, base.labels[compared])
+    other = _load(data, partner)
+    q = other.points - other.points.min(axis=0)
+    diag = max(np.linalg.norm(np.ptp(p, axis=0)), np.linalg.norm(np.ptp(q, axis=0)))
+    q = q + [p[:, 0].max() + 0.1 * diag, p[:, 1].min(), p[:, 2].min()]
+    pair = {**options, "max_points": 2 * options["max_points"]}  # each piece analysed as finely as alone
+    both = _run(mp.Shape(np.vstack([p, q]), np.vstack([f, other.faces + len(p)])), pair)
+    row["pieces"] = rand_distance(both.labels[: len(p)], base.labels)
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    ap.add_argument("--per-category", type=int, default=2)
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--max-points", type=int, default=5000)
+    ap.add_argument("--cloud-points", type=int, default=100_000)
+    ap.add_argument("--modes-cache", type=Path, default=None)
+    args = ap.parse_args(argv)
+    cats: dict[str, list[int]] = {}
+    for line in (args.data / "psb-wide" / "ids.txt").read_text().split("\n"):
+        if line.strip():
+            mid, cat = line.split()
+            cats.setdefault(cat, []).append(int(mid))
+    ids = [m for ms in cats.values() for m in ms[: args.per_category]]
+    options = {"max_points": args.max_points}
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    with ProcessPoolExecutor(args.jobs) as ex:
+        futures = [ex.submit(one_model, args.data, m, ids[(k + 1) % len(ids)], options, args.cloud_points,
+                             args.modes_cache) for k, m in enumerate(ids)]
+        rows = [fu.result() for fu in futures]
+    keys = list(TARGETS)
+    lines = []
+    lines.append("| model | parts | cloud parts | " + " | ".join(keys) + " |")
+    lines.append("|---|---|---|" + "---|" * len(keys))
+    for r in rows:
+        scores = " | ".join(f"{r[k]:.3f}" for k in keys)
+        lines.append(f"| {r['id']} | {r['parts']} | {r['cloud_parts']} | {scores} |")
+    lines.append("| mean | | | " + " | ".join(f"{np.mean([r[k] for r in rows]):.3f}" for k in keys) + " |")
+    lines.append("| worst | | | " + " | ".join(f"{np.max([r[k] for r in rows]):.3f}" for k in keys) + " |")
+    lines.append("| within target | | | " + " | ".join(f"{sum(r[k] <= TARGETS[k] for r in rows)}/{len(rows)}"
+                                               for k in keys) + " |")
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
