@@ -104,7 +104,8 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     ax2.set_ylabel("knee score of log error", color="C1")
     final = "" if dec.n_parts == dec.clustering.n_parts else f", final {dec.n_parts}"
     start = dec.parameters.get("initial_parts") or dec.parameters.get("n_parts")
-    how = "chosen" if start is None else "given"
+    support = dec.parameters.get("count") == "support"
+    how = "given" if start is not None else ("over-segmented into" if support else "chosen")
     ax.set_title(f"error curve (Fig. 4): {how} {dec.clustering.n_parts}{final}", fontsize=10)
 
     m = dec.modes
@@ -143,7 +144,8 @@ def _boundary_row(fig, gs, dec, frame):
     col[k] = c0[sup.kernel[k]]
     draw_shape(ax, prep.points, prep.faces, col, frame, title="kernels (colour), support overlaps (grey), Fig. 5")
     ax = fig.add_subplot(gs[2, 2])
-    steps = (["the hierarchy (Sec. 6.3)"] if dec.hierarchy else []) + \
+    merged = "the merge" if dec.parameters.get("count") == "support" else "the hierarchy (Sec. 6.3)"
+    steps = ([merged] if dec.hierarchy else []) + \
         (["creases"] if "creases" in dec.timings else [])
     what = f"\nthen {' and '.join(steps)}" if steps else ""
     draw_shape(ax, prep.points, prep.faces, c0[dec.point_labels], frame,
