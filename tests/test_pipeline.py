@@ -37,9 +37,11 @@ def test_capsule_chain_other_poses_and_sizes(bend, scale):
     assert agreement(dec.labels, lab) >= 0.95
 
 
-@pytest.mark.xfail(strict=True, reason="the merge over-splits a cloud's round body: its estimated normals make "
-                   "noisy creases (6-8 parts); a known regression of count='support', see README")
-@pytest.mark.parametrize("n", [4, 5])
+@pytest.mark.parametrize("n", [
+    pytest.param(4, marks=pytest.mark.xfail(strict=True, reason=(
+        "the merge over-splits a cloud's round body: its estimated normals make noisy creases (6-8 parts); "
+        "a known regression of count='support', see README"))),
+    5])
 def test_limb_star_point_cloud(n):
     p, lab = limb_star(n)
     # the labels cut at each limb's neck, just outside the body; the crease cuts move to where the
@@ -212,9 +214,20 @@ def test_a_rigid_solid_is_one_part_at_any_scale_and_orientation(name):
             "cube": trimesh.creation.box,
             "torus": lambda: trimesh.creation.torus(1.0, 0.35, major_sections=64, minor_sections=32),
             "cylinder": lambda: trimesh.creation.cylinder(radius=0.5, height=1.0, sections=48)}[name]()
-    p, f = _dense(mesh)
+    p, f = _dense(mesh)  # 6-10k vertices, analysed at full resolution (the next test: subsampled)
     for q in (p, p * 1000.0, rigid_motion(p)):
-        assert decompose(Shape(q, f), rigging=False).n_parts == 1
+        assert decompose(Shape(q, f), rigging=False, max_points=len(p)).n_parts == 1
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "a subsampled cube comes out in 5 parts (a 24k-vertex cube at max_points=20000: 6): the smoothed normals "
+    "ripple (46% of a cube's edges read concave after Taubin smoothing, bends ~1e-4), and the crease factor's "
+    "normalizer, dominated by a tenth of the convex bends, turns the ripples into creases; see docs/DESIGN.md"))
+def test_a_subsampled_rigid_solid_is_one_part():
+    import trimesh
+
+    p, f = _dense(trimesh.creation.box())
+    assert decompose(Shape(p, f), rigging=False, max_points=5000).n_parts == 1
 
 
 def test_stray_points_of_a_cloud_leave_its_parts_alone():

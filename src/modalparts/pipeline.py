@@ -171,7 +171,7 @@ def decompose(
     neighborhood_kind: str = "auto",
     radius: float | None = None,
     k: int = 10,
-    max_points: int = 20000,
+    max_points: int = 5000,
     backend: str = "auto",
     refine: bool = True,
     hierarchy: bool = True,
@@ -209,7 +209,7 @@ def decompose(
         Ball radius for ``"radius"`` (default from the point spacing).
     k : int, default=10
         Neighbour count for ``"knn"``.
-    max_points : int, default=20000
+    max_points : int, default=5000
         Larger inputs are analysed on a well-spread subsample of about this size.
     backend : {"auto", "cholmod", "splu"}, default="auto"
         Sparse factorization of the eigensolver.

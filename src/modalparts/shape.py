@@ -284,7 +284,7 @@ class Prepared:
     boundary: np.ndarray | None = None
 
 
-def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.01) -> Prepared:
+def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01) -> Prepared:
     """Clean `shape` and reduce it to at most about `max_points` analysis points.
 
     Cleanup: duplicate vertices are merged, degenerate faces dropped, vertices
@@ -298,7 +298,7 @@ def prepare(shape: Shape, *, max_points: int = 20000, min_component: float = 0.0
     Parameters
     ----------
     shape : Shape
-    max_points : int, default=20000
+    max_points : int, default=5000
         Cap on the number of analysis points.
     min_component : float, default=0.01
         Pieces of the surface (mesh components) smaller than this fraction of
