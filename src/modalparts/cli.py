@@ -12,6 +12,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
@@ -64,7 +65,8 @@ def _add_decompose_options(p):
     p.add_argument("--neighborhood", choices=KINDS, default="auto", help="neighbourhood kind (default auto)")
     p.add_argument("--radius", type=_positive_float, help="ball radius for --neighborhood radius")
     p.add_argument("--k", type=_positive_int, default=10, help="neighbour count for --neighborhood knn")
-    p.add_argument("--max-points", type=_positive_int, default=20000, metavar="N", help="analysis cap (default 20000)")
+    p.add_argument("--max-points", type=_positive_int, default=5000, metavar="N",
+                   help="analysis cap: larger inputs are subsampled to about N points (default 5000)")
     p.add_argument("--backend", choices=("auto", "cholmod", "splu"), default="auto", help="sparse factorization")
     p.add_argument("--cluster-modes", type=_positive_int, default=20, metavar="N",
                    help="lowest modes that drive the initial clustering (default 20)")
@@ -137,6 +139,7 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     from .export.state import save_state
     from .render import preview as render_preview
 
+    t = time.perf_counter()
     outdir.mkdir(parents=True, exist_ok=True)
     with _staged(outdir) as (tmp, names):
         write_labels(tmp / "labels.txt", dec.labels)
@@ -154,6 +157,9 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
             log.info("writing preview.png ...")
             render_preview(dec, tmp / "preview.png")
             names.append("preview.png")
+        # the wall-clock accounted for: loading and writing (the summary itself aside) beside the stages
+        dec.timings["write"] = time.perf_counter() - t
+        dec.timings["io"] = dec.timings.get("load", 0.0) + dec.timings["write"]
         write_summary(tmp / "summary.json", dec)
         names.append("summary.json")
     return [outdir / n for n in names]
@@ -296,7 +302,9 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
     from .pipeline import decompose
     from .shape import load
 
+    t = time.perf_counter()
     shape = load(input_path)
+    loaded = time.perf_counter() - t
     log.info("loaded %s: %d points, %s faces", input_path.name, len(shape.points),
              "no" if shape.faces is None else len(shape.faces))
     stiffness = _read_stiffness(args.stiffness) if args.stiffness else None
@@ -320,9 +328,10 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
         rigging=args.rigging,
         rng=args.seed,
     )
+    dec.timings["load"] = loaded
     files = write_outputs(dec, outdir, preview=not args.no_preview)
     log.info("%d parts; wrote %s in %s (%.1f s)", dec.n_parts, ", ".join(f.name for f in files), outdir,
-             dec.timings["total"])
+             time.perf_counter() - t)
     return 0
 
 
