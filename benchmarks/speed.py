@@ -1,11 +1,11 @@
 """Wall-clock and peak memory of ``modalparts decompose`` as a user runs it, beside CGAL's SDF segmentation.
 
     python benchmarks/speed.py [--data ../shared/data] [--cgal ../cgal/sdf_seg_boostgc] [--out /tmp/speed]
-                               [--cases 20k 5k horse-48k cloud-1m] [--repeat 1] [-- EXTRA DECOMPOSE OPTIONS]
+                               [--cases 25k 5k horse-48k cloud-1m] [--repeat 1] [-- EXTRA DECOMPOSE OPTIONS]
 
 Cases (issue 18 targets in brackets):
-- ``20k``: horse-48k simplified to about 19,500 vertices (``fast_simplification``) [<= 5 s, <= CGAL];
-- ``5k``: the same simplified to about 5,000 vertices [<= 2 s];
+- ``25k``: PSB 281, the armadillo of ``DATA/psb-dev`` (25,273 vertices) [the 20k target: <= 5 s, <= CGAL];
+- ``5k``: PSB 1, a human (4,706 vertices) [<= 2 s];
 - ``horse-48k``: ``DATA/meshes/horse-48k.ply`` [<= 6 s, <= CGAL];
 - ``cloud-1m``: 1,000,000 points sampled from horse-48k's surface, as ``.npy`` [<= 20 s].
 Each run is ``modalparts decompose INPUT -o OUT`` in a fresh process (every output written, the preview
@@ -30,12 +30,13 @@ import numpy as np
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 DEFAULT_CGAL = Path(__file__).resolve().parents[2] / "cgal" / "sdf_seg_boostgc"
-CASES = ("20k", "5k", "horse-48k", "cloud-1m")
+CASES = ("25k", "5k", "horse-48k", "cloud-1m")
 # runs argv[1:] and prints its wall-clock and the child's peak RSS in MB
 PROBE = ("import resource, subprocess, sys, time; t = time.perf_counter(); p = subprocess.run(sys.argv[1:]); "
          "w = time.perf_counter() - t; print(w, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0); "
          "sys.exit(p.returncode)")
-TARGETS = {"20k": 5.0, "5k": 2.0, "horse-48k": 6.0, "cloud-1m": 20.0}
+TARGETS = {"25k": 5.0, "5k": 2.0, "horse-48k": 6.0, "cloud-1m": 20.0}
+PSB = {"25k": 281, "5k": 1}  # psb-dev ids
 
 
 def write_off(path: Path, v: np.ndarray, f: np.ndarray) -> None:
@@ -56,14 +57,8 @@ def make_inputs(data: Path, work: Path, cases: list[str]) -> dict[str, Path]:
         if case == "horse-48k":
             path = work / "horse-48k.off"
             write_off(path, horse.vertices, horse.faces)
-        elif case in ("20k", "5k"):
-            import fast_simplification
-
-            target = {"20k": 19_500, "5k": 5_000}[case]
-            v, f = fast_simplification.simplify(horse.vertices, horse.faces,
-                                                target_reduction=1.0 - target / len(horse.vertices))
-            path = work / f"horse-{case}.off"
-            write_off(path, v, f)
+        elif case in PSB:  # (a simplified horse is not manifold, and CGAL's reader refuses it)
+            path = data / "psb-dev" / "off" / f"{PSB[case]}.off"
         elif case == "cloud-1m":
             pts, _ = trimesh.sample.sample_surface(horse, 1_000_000, seed=0)
             path = work / "cloud-1m.npy"
