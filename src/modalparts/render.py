@@ -52,7 +52,7 @@ def draw_shape(ax, points, faces, colors, frame, *, title=None, point_size=None)
         fc = colors[f].mean(axis=1) * shade[:, None]
         order = np.argsort(tri[:, :, 2].mean(axis=1))
         pc = PolyCollection(tri[order, :, :2], facecolors=np.clip(fc[order], 0, 1), edgecolors="none")
-        ax.add_collection(pc)
+        ax.add_collection(pc, autolim=False)  # the limits are set below: no extents of every triangle
     else:
         order = np.argsort(P[:, 2])
         s = point_size or max(0.3, min(8.0, 4000.0 / len(P)))
