@@ -20,8 +20,10 @@ from .export.ply import part_colors  # noqa: E402
 __all__ = ["view_frame", "draw_shape", "preview", "parts_preview"]
 
 MAX_DRAWN_FACES = 60000
-#: an input with more faces is drawn in the preview from its analysis mesh (a panel is ~400 pixels wide)
+#: an input with more faces, or a cloud with more points, is drawn in the preview from its analysis
+#: shape (a panel is ~400 pixels wide)
 PREVIEW_FACES = 20000
+PREVIEW_POINTS = 50000
 
 
 def view_frame(points: np.ndarray) -> np.ndarray:
@@ -80,11 +82,14 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     fig = plt.figure(figsize=(16, 9 + 4 * (rows - 2)), dpi=100)
     gs = fig.add_gridspec(rows, 4, height_ratios=[1.25, 1, 1, 1][:rows])
     colors = part_colors(dec.n_parts)
-    big = shape.faces is not None and len(shape.faces) > PREVIEW_FACES and prep.faces is not None
+    if shape.faces is not None:
+        big = len(shape.faces) > PREVIEW_FACES and prep.faces is not None
+    else:
+        big = len(shape.points) > PREVIEW_POINTS
     back = frame * np.array([[-1.0], [1.0], [-1.0]])  # the other side: turned about screen-y
     for col, (fr, side) in enumerate([(frame, "front"), (back, "back")]):
         ax = fig.add_subplot(gs[0, col])
-        if big or shape.faces is None and len(shape.points) > 200000:
+        if big:
             draw_shape(ax, prep.points, prep.faces, colors[dec.point_labels], fr)
         else:
             draw_shape(ax, shape.points, shape.faces, colors[dec.labels], fr)
