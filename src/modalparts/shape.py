@@ -459,30 +459,33 @@ def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
     extent = np.ptp(points, axis=0).max()
     lo, hi = extent / 1e4, extent
 
-    def pick(h):
+    def cells_of(h):
         cells = np.floor((points - lo_pt) / h).astype(np.int64)
+        n = cells.max(axis=0) + 1  # one key per cell, in the order of (x, y, z)
+        return cells, (cells[:, 0] * n[1] + cells[:, 1]) * n[2] + cells[:, 2]
+
+    def pick(h):
+        cells, key = cells_of(h)
         centre = (cells + 0.5) * h + lo_pt
         d = np.einsum("ij,ij->i", points - centre, points - centre)
-        order = np.lexsort((d, cells[:, 2], cells[:, 1], cells[:, 0]))
-        c = cells[order]
+        order = np.lexsort((d, key))
+        k = key[order]
         first = np.ones(len(order), bool)
-        first[1:] = (c[1:] != c[:-1]).any(axis=1)
+        first[1:] = k[1:] != k[:-1]
         return np.sort(order[first])
 
-    best = None
+    chosen = None  # the bisection counts occupied cells; only the chosen size picks the points
     for _ in range(40):
         h = np.sqrt(lo * hi)
-        idx = pick(h)
-        if len(idx) > target:
+        count = len(np.unique(cells_of(h)[1]))
+        if count > target:
             lo = h
         else:
             hi = h
-            best = idx
-            if len(idx) > 0.95 * target:
+            chosen = h
+            if count > 0.95 * target:
                 break
-    if best is None:
-        best = pick(hi)
-    return best
+    return pick(hi if chosen is None else chosen)
 
 
 def _voxel_subsample(points: np.ndarray, target: int):
