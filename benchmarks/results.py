@@ -67,18 +67,21 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     skip = set(filter(None, args.skip.split(",")))
     OUT.mkdir(parents=True, exist_ok=True)
-    data = str(args.data)
+    # the benchmarks run in ROOT: paths relative to it, so the commands they print hold on any machine
+    data = os.path.relpath(args.data.resolve(), ROOT)
+    out = OUT.relative_to(ROOT)
     # section files beside RESULTS.md, so the pictures they link are relative to docs/
-    md = {k: DOCS / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_plain", "psb_hierarchy", "psb_creases",
-                                                   "robustness", "robustness_plain", "robustness_hierarchy",
-                                                   "count", "rigs", "counts")}
+    docs = DOCS.relative_to(ROOT)
+    md = {k: docs / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_plain", "psb_hierarchy", "psb_creases",
+                                                  "robustness", "robustness_plain", "robustness_hierarchy",
+                                                  "count", "rigs", "counts")}
 
     def psb(name, *flags):
-        return (name, ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(OUT / name), *flags,
+        return (name, ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(out / name), *flags,
                        "--markdown", str(md[name])])
 
     def robustness(name, *flags):
-        return (name, ["benchmarks/robustness.py", "--data", data, "--out", str(OUT / name), *flags,
+        return (name, ["benchmarks/robustness.py", "--data", data, "--out", str(out / name), *flags,
                        "--markdown", str(md[name])])
 
     # decompose's defaults first (the hierarchy and the crease cuts), then without them
@@ -103,10 +106,11 @@ def main(argv=None) -> int:
         if name in skip:
             continue
         text, dt = _run(name, cmd)
-        if name in md and md[name].exists():
+        section = ROOT / md[name] if name in md else None
+        if section is not None and section.exists():
             if not text.startswith("**"):
-                text = md[name].read_text()
-            md[name].unlink()
+                text = section.read_text()
+            section.unlink()
         sections.append(f"{text.strip()}\n\n_({name}: {dt:.0f} s)_\n")
     command = "python benchmarks/results.py" + (f" --skip {args.skip}" if args.skip else "")
     head = (f"# modalparts: results on ../shared/data\n\nRegenerate: `{command}`\n\n"
