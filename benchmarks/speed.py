@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -87,7 +86,6 @@ def main(argv=None) -> int:
     work = Path(tempfile.mkdtemp(prefix="mp-speed-")) if args.out is None else args.out
     work.mkdir(parents=True, exist_ok=True)
     inputs = make_inputs(args.data, work, args.cases)
-    env = {**os.environ}
     lines = ["| case | vertices | analysed | wall (s) | target | peak MB | modes | clustering | boundary+hierarchy"
              "+creases | rig | outside the stages | CGAL SDF wall (s) | ours / CGAL |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -98,7 +96,7 @@ def main(argv=None) -> int:
             # the memory of each case is measured alone: a fresh interpreter that runs only this child
             probe = [sys.executable, "-c", PROBE, "modalparts", "-q", "decompose", str(path), "-o", str(out),
                      *args.extra]
-            proc = subprocess.run(probe, capture_output=True, text=True, env=env)
+            proc = subprocess.run(probe, capture_output=True, text=True)
             if proc.returncode != 0:
                 raise SystemExit(f"speed.py: {case} failed: {proc.stderr.strip().splitlines()[-1:]}")
             wall, peak = (float(x) for x in proc.stdout.split())
