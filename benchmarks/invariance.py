@@ -2,6 +2,7 @@
 
     python benchmarks/invariance.py [--data ../shared/data] [--per-category 2] [--jobs 2]
                                     [--max-points 5000] [--cloud-points 100000] [--modes-cache DIR]
+                                    [--only pieces,mirror,...]
 
 Models: the first ``--per-category`` ids of every category of ``psb-wide/ids.txt`` (20 by default). Each
 is decomposed (automatic count, no rig) as given and
@@ -13,8 +14,7 @@ is decomposed (automatic count, no rig) as given and
 - ``noise``, ``holes``, ``resample``: ``benchmarks/robustness.py``'s ``noise-1`` (1% of the diagonal along
   the normals), ``holes`` and ``resample`` (one half 4x denser), seeded by the model id;
 - ``pieces``: written into one file with the next model of the list, side by side 10% of the larger
-  diagonal apart, with twice ``--max-points`` (each piece as finely analysed as alone); each piece's
-  labels against the model decomposed alone.
+  diagonal apart, with the same options; each piece's labels against the model decomposed alone.
 Each score is 1 - Rand index (``modalparts.metrics.rand_distance``) between the two label sets over the
 mesh's vertices; targets (issue 17): mirror <= 0.02, pieces <= 0.02, cloud <= 0.05, start <= 0.05,
 perturbations <= 0.08.
@@ -47,8 +47,8 @@ def _run(shape, options: dict, **kw):
     return mp.decompose(shape, rigging=False, **options, **kw)
 
 
-def one_model(data: Path, mid: int, partner: int, options: dict, cloud_points: int, cache) -> dict:
-    """Every comparison of one model (and its pair with `partner`)."""
+def one_model(data: Path, mid: int, partner: int, options: dict, cloud_points: int, cache, only=None) -> dict:
+    """The comparisons (`only` those named, else all) of one model and its pair with `partner`."""
     import trimesh
     from scipy.spatial import cKDTree
 
@@ -65,27 +65,32 @@ def one_model(data: Path, mid: int, partner: int, options: dict, cloud_points: i
     shape = _load(data, mid)
     p, f = shape.points, shape.faces
     base = _run(shape, options)
-    row = {"id": mid, "parts": base.n_parts}
-    mirrored = _run(mp.Shape(p * [-1.0, 1.0, 1.0], f[:, ::-1]), options)
-    row["mirror"] = rand_distance(mirrored.labels, base.labels)
-    samples, _ = trimesh.sample.sample_surface_even(trimesh.Trimesh(p, f, process=False), cloud_points, seed=0)
-    cloud = _run(mp.Shape(np.asarray(samples, np.float64)), options)
-    row["cloud"] = rand_distance(cloud.labels[cKDTree(samples).query(p)[1]], base.labels)
-    row["cloud_parts"] = cloud.n_parts
+    row = {"id": mid, "parts": base.n_parts, "cloud_parts": "", **dict.fromkeys(TARGETS, np.nan)}
+    wanted = set(TARGETS) if only is None else set(only)
+    if "mirror" in wanted:
+        mirrored = _run(mp.Shape(p * [-1.0, 1.0, 1.0], f[:, ::-1]), options)
+        row["mirror"] = rand_distance(mirrored.labels, base.labels)
+    if "cloud" in wanted:
+        samples, _ = trimesh.sample.sample_surface_even(trimesh.Trimesh(p, f, process=False), cloud_points, seed=0)
+        cloud = _run(mp.Shape(np.asarray(samples, np.float64)), options)
+        row["cloud"] = rand_distance(cloud.labels[cKDTree(samples).query(p)[1]], base.labels)
+        row["cloud_parts"] = cloud.n_parts
     for start in (10, 20):
-        row[f"start{start}"] = rand_distance(_run(shape, options, initial_parts=start).labels, base.labels)
+        if f"start{start}" in wanted:
+            row[f"start{start}"] = rand_distance(_run(shape, options, initial_parts=start).labels, base.labels)
     model = robustness.Model(str(mid), data, shape)
     for name, maker in (("noise", "noise-1"), ("holes", "holes"), ("resample", "resample")):
-        perturbed = robustness.MAKERS[maker](model, np.random.default_rng(mid))
-        compared, carried = robustness.carry(model, perturbed, _run(perturbed.shape, options).labels)
-        row[name] = rand_distance(carried, base.labels[compared])
-    other = _load(data, partner)
-    q = other.points - other.points.min(axis=0)
-    diag = max(np.linalg.norm(np.ptp(p, axis=0)), np.linalg.norm(np.ptp(q, axis=0)))
-    q = q + [p[:, 0].max() + 0.1 * diag, p[:, 1].min(), p[:, 2].min()]
-    pair = {**options, "max_points": 2 * options["max_points"]}  # each piece analysed as finely as alone
-    both = _run(mp.Shape(np.vstack([p, q]), np.vstack([f, other.faces + len(p)])), pair)
-    row["pieces"] = rand_distance(both.labels[: len(p)], base.labels)
+        if name in wanted:
+            perturbed = robustness.MAKERS[maker](model, np.random.default_rng(mid))
+            compared, carried = robustness.carry(model, perturbed, _run(perturbed.shape, options).labels)
+            row[name] = rand_distance(carried, base.labels[compared])
+    if "pieces" in wanted:
+        other = _load(data, partner)
+        q = other.points - other.points.min(axis=0)
+        diag = max(np.linalg.norm(np.ptp(p, axis=0)), np.linalg.norm(np.ptp(q, axis=0)))
+        q = q + [p[:, 0].max() + 0.1 * diag, p[:, 1].min(), p[:, 2].min()]
+        both = _run(mp.Shape(np.vstack([p, q]), np.vstack([f, other.faces + len(p)])), options)
+        row["pieces"] = rand_distance(both.labels[: len(p)], base.labels)
     return row
 
 
@@ -97,7 +102,11 @@ def main(argv=None) -> int:
     ap.add_argument("--max-points", type=int, default=5000)
     ap.add_argument("--cloud-points", type=int, default=100_000)
     ap.add_argument("--modes-cache", type=Path, default=None)
+    ap.add_argument("--only", default=None, help=f"comma-separated measures among {','.join(TARGETS)} (default all)")
     args = ap.parse_args(argv)
+    only = None if args.only is None else args.only.split(",")
+    if only is not None and not set(only) <= set(TARGETS):
+        ap.error(f"--only: unknown measure in {args.only!r}")
     cats: dict[str, list[int]] = {}
     for line in (args.data / "psb-wide" / "ids.txt").read_text().split("\n"):
         if line.strip():
@@ -108,9 +117,9 @@ def main(argv=None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     with ProcessPoolExecutor(args.jobs) as ex:
         futures = [ex.submit(one_model, args.data, m, ids[(k + 1) % len(ids)], options, args.cloud_points,
-                             args.modes_cache) for k, m in enumerate(ids)]
+                             args.modes_cache, only) for k, m in enumerate(ids)]
         rows = [fu.result() for fu in futures]
-    keys = list(TARGETS)
+    keys = list(TARGETS) if only is None else only
     lines = []
     lines.append("| model | parts | cloud parts | " + " | ".join(keys) + " |")
     lines.append("|---|---|---|" + "---|" * len(keys))

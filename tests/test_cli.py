@@ -122,6 +122,28 @@ def test_refine_splits_one_part_without_recomputing_modes(tmp_path):
         assert len(np.unique(before[labels == new])) == 1
 
 
+def test_refine_and_rig_in_a_file_of_two_pieces(tmp_path):
+    p1, f1, _ = capsule_chain(2)
+    p2, f2, _ = capsule_chain(3)
+    src = tmp_path / "two.obj"
+    trimesh.Trimesh(np.vstack([p1, p2 + [0.0, 6.0, 0.0]]), np.vstack([f1, f2 + len(p1)]), process=False).export(src)
+    out = tmp_path / "out"
+    assert main(["-q", "decompose", str(src), "-o", str(out), "--no-preview"]) == 0
+    before = np.loadtxt(out / "labels.txt", dtype=int)
+    n = int(before.max()) + 1
+    part = int(np.bincount(before[len(p1):]).argmax())  # the second piece's largest part
+    assert main(["-q", "refine", str(out), "--part", str(part), "--parts", "2"]) == 0
+    labels = np.loadtxt(out / "labels.txt", dtype=int)
+    assert labels.max() + 1 == n + 1
+    assert np.array_equal(labels[: len(p1)], before[: len(p1)])  # the other piece is untouched
+    assert set(np.unique(labels[before == part])) == {part, n}
+    w = np.load(out / "weights.npy")
+    sk = json.loads((out / "skeleton.json").read_text())
+    assert w.shape == (len(labels), n + 1) and np.allclose(w.sum(axis=1), 1.0, atol=1e-5)
+    assert not w[: len(p1), n].any()  # the new joint weighs only its own piece
+    assert len(sk["joints"]) == n + 1 and sum(j["parent"] is None or j["parent"] < 0 for j in sk["joints"]) == 1
+
+
 def test_creases_on_decompose_and_on_refine(tmp_path):
     from shapes import agreement
 

@@ -121,15 +121,35 @@ def test_disconnected_pieces_get_their_own_parts():
     dec = decompose(Shape(p, f), n_parts=5)
     assert dec.modes.n_components == 2 and dec.modes.nullity == 12
     assert agreement(dec.labels, truth) >= 0.95
-    # with the automatic count too, no part spans both pieces, and each piece gets its parts alone
+    # with the automatic count, each piece gets the parts, weights and bones it gets alone
     auto = decompose(Shape(p, f))
     first = set(np.unique(auto.labels[: len(p1)]))
     assert first and not first & set(np.unique(auto.labels[len(p1) :]))
-    from modalparts.metrics import rand_distance
+    assert len(auto.pieces) == 2 and auto.n_parts == sum(d.n_parts for d in auto.pieces)
+    alone_shapes = (Shape(p1, f1), Shape(p2 + [0.0, 6.0, 0.0], f2))
+    for piece, one in zip((slice(0, len(p1)), slice(len(p1), None)), alone_shapes, strict=True):
+        alone = decompose(one)
+        ids = np.unique(auto.labels[piece])
+        assert np.array_equal(np.searchsorted(ids, auto.labels[piece]), alone.labels)
+        assert np.array_equal(auto.skin_weights[piece][:, ids], alone.skin_weights)
+        assert np.allclose(auto.skeleton.heads[ids], alone.skeleton.heads)
+    sk = auto.skeleton
+    assert (sk.parents < 0).sum() == 1 and sk.parents[sk.root] == -1
+    second_root = auto.pieces[0].n_parts + auto.pieces[1].skeleton.root
+    assert sk.parents[second_root] == sk.root  # the other piece hangs from the largest's root
 
-    for piece, (q, g) in zip((slice(0, len(p1)), slice(len(p1), None)), ((p1, f1), (p2, f2)), strict=True):
-        alone = decompose(Shape(q, g), rigging=False)
-        assert rand_distance(auto.labels[piece], alone.labels) <= 0.02
+
+def test_small_separate_pieces_are_one_part_each():
+    # three balls of 42 vertices, too few for an over-segmentation: one part and one joint each
+    import trimesh
+
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    p = np.vstack([ball.vertices + [3.0 * k, 0.0, 0.0] for k in range(3)])
+    f = np.vstack([ball.faces + len(ball.vertices) * k for k in range(3)])
+    dec = decompose(Shape(p, f))
+    assert dec.n_parts == 3 and len(dec.pieces) == 3
+    assert all(len(np.unique(dec.labels[k * 42:(k + 1) * 42])) == 1 for k in range(3))
+    assert len(dec.skeleton.parents) == 3 and (dec.skeleton.parents < 0).sum() == 1
 
 
 def test_tiny_pieces_are_labelled_by_their_nearest_point():

@@ -18,6 +18,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 import scipy.sparse as sp
@@ -25,8 +26,8 @@ from threadpoolctl import threadpool_limits
 
 from . import __version__
 from .articulation import articulation, group_end, weighted_rigidity
-from .boundary import kernels_and_supports, optimize_boundaries
-from .clustering import cluster, merge_small_parts
+from .boundary import Supports, kernels_and_supports, optimize_boundaries
+from .clustering import Clustering, cluster, merge_small_parts
 from .creases import crease_normals, edge_capacities, snap_to_creases
 from .energy import arap_hessian, arap_operators
 from .errors import InputError, check_int
@@ -37,7 +38,7 @@ from .modes import compute_modes
 from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
 from .rigid_fit import fit_data, fit_parts, local_errors
-from .shape import as_shape, mesh_edges, prepare, vertex_normals
+from .shape import Prepared, Shape, as_shape, mesh_edges, pieces, prepare, vertex_normals
 from .skeleton import Skeleton, skeleton
 from .thickness import local_thickness
 from .weights import association_weights
@@ -190,7 +191,8 @@ def decompose(
     n_modes : int, default=100
         Non-trivial modes used (``N_t``).
     n_parts : int or None, default=None
-        Part count of the result; ``None`` finds it (see `count`). Given, the
+        Part count of the result; ``None`` finds it (see `count`), for each
+        separate piece of a mesh as if it were alone (:func:`_by_piece`). Given, the
         merge stops at it (``count="support"``, starting from at least as
         many parts), or the hierarchy's leaves are merged or split until
         there are `n_parts` (``count="knee"``,
@@ -250,6 +252,7 @@ def decompose(
     Decomposition
     """
     t_start = time.perf_counter()
+    options = {k: v for k, v in locals().items() if k not in ("shape", "t_start")}
     shape = as_shape(shape)
     if neighborhood_kind not in KINDS:
         raise InputError(f"unknown neighborhood kind {neighborhood_kind!r}; choose one of {', '.join(KINDS)}")
@@ -270,6 +273,9 @@ def decompose(
                              "count")
     if cluster_modes is not None:
         check_int(cluster_modes, "cluster_modes", 1)
+    groups = pieces(shape) if n_parts is None else [np.arange(len(shape.points))]
+    if len(groups) > 1:
+        return _by_piece(shape, groups, options, t_start)
     seed = rng if isinstance(rng, (int, np.integer)) else None
     rng = np.random.default_rng(rng)
     timings = {}
@@ -371,6 +377,158 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         parameters=params,
         timings=timings,
     )
+
+
+#: at most this many pieces of a file are analysed on their own (the largest);
+#: the others take the parts of their nearest analysed point
+MAX_PIECES = 32
+#: a piece of fewer vertices is one part: too small for the over-segmentation
+#: the merge starts from (14 parts of at least 8 points each)
+SMALL_PIECE = OVERSEGMENT * 8
+
+
+def _by_piece(shape, groups: list, options: dict, t_start: float) -> Decomposition:
+    """:func:`decompose` of a mesh of several pieces (:func:`modalparts.shape.pieces`):
+    each piece as if it were alone (its energy is independent of the others'
+    anyway; the budget of analysis points, the modes and the merge then are
+    too), the results side by side."""
+    if len(groups) > MAX_PIECES:
+        log.info("input: %d pieces; the %d largest are analysed, the others labelled by nearest point",
+                 len(groups), MAX_PIECES)
+        groups = groups[:MAX_PIECES]
+    subs = []
+    stiffness = options["stiffness"]
+    for k, idx in enumerate(groups):
+        keep = np.zeros(len(shape.points), bool)
+        keep[idx] = True
+        new = np.full(len(shape.points), -1, np.int64)
+        new[idx] = np.arange(len(idx))
+        faces = new[shape.faces[keep[shape.faces].all(axis=1)]]
+        piece = Shape(shape.points[idx], faces, name=f"{shape.name}#{k + 1}")
+        opts = {**options, "stiffness": None if stiffness is None else np.asarray(stiffness).ravel()[idx]}
+        if len(idx) < SMALL_PIECE:
+            opts.update(n_parts=1, initial_parts=None, count="knee")
+        log.info("piece %d of %d: %d vertices%s", k + 1, len(groups), len(idx),
+                 ", one part" if opts["n_parts"] == 1 else "")
+        subs.append(decompose(piece, **opts))
+    return _stitch(shape, groups, subs, t_start)
+
+
+def _offsets(sizes) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+
+def _stitch(shape, groups: list, subs: list, t_start: float) -> Decomposition:
+    """One :class:`Decomposition` of `shape` from those of its pieces `subs`
+    (input vertices `groups`): analysis points, parts and joints numbered piece
+    after piece. `modes` and `articulation` are the largest piece's (the first);
+    `pieces` holds every piece's own decomposition."""
+    po = _offsets([len(d.prepared.points) for d in subs])
+    jo = _offsets([d.n_parts for d in subs])
+    points = np.concatenate([d.prepared.points for d in subs])
+    vertex_map = np.full(len(shape.points), -1, np.int64)
+    for g, d, o in zip(groups, subs, po, strict=False):
+        vertex_map[g] = d.prepared.vertex_map + o
+    missing = vertex_map < 0
+    if missing.any():
+        from scipy.spatial import cKDTree
+
+        vertex_map[missing] = cKDTree(points).query(shape.points[missing])[1]
+    notes = [f"{len(subs)} separate pieces, each analysed as if alone"]
+    notes += [f"piece {k + 1}: {note}" for k, d in enumerate(subs) for note in d.prepared.notes]
+    if missing.any():
+        notes.append(f"{int(missing.sum())} vertices in no analysed piece: labelled by nearest point")
+    faces = [d.prepared.faces + o for d, o in zip(subs, po, strict=False)]
+    rims = [np.zeros(len(d.prepared.points), bool) if d.prepared.boundary is None else d.prepared.boundary
+            for d in subs]
+    prep = Prepared(points, np.concatenate(faces), vertex_map, any(d.prepared.subsampled for d in subs), notes,
+                    np.concatenate(rims))
+    point_labels = np.concatenate([d.point_labels + o for d, o in zip(subs, jo, strict=False)])
+    labels = point_labels[vertex_map]
+    J = int(jo[-1])
+    skin = None
+    if all(d.skin_weights is not None for d in subs):
+        skin = np.zeros((len(shape.points), J), np.float32)
+        for g, d, o in zip(groups, subs, jo, strict=False):
+            skin[g, o:o + d.n_parts] = d.skin_weights
+        skin[np.flatnonzero(missing), labels[missing]] = 1.0
+    timings = {}
+    for d in subs:
+        for key, v in d.timings.items():
+            timings[key] = timings.get(key, 0.0) + v
+    timings["total"] = time.perf_counter() - t_start
+    main = subs[0]
+    return Decomposition(
+        shape=shape, labels=labels, face_labels=face_labels_from_vertices(shape.faces, labels), n_parts=J,
+        prepared=prep, point_labels=point_labels, weights=sp.block_diag([d.weights for d in subs], format="csr"),
+        boundary=_stitch_boundary(subs, jo), hierarchy=_stitch_trees(subs, jo), skin_weights=skin,
+        skeleton=_stitch_skeletons([d.skeleton for d in subs], [np.arange(a, b) for a, b in pairwise(jo)], J),
+        modes=main.modes, articulation=main.articulation, rigidity=np.concatenate([d.rigidity for d in subs]),
+        clustering=_stitch_clusterings([d.clustering for d in subs], po),
+        parameters={**main.parameters, "pieces": len(subs)},
+        timings=timings, pieces=tuple(subs),
+    )
+
+
+def _stitch_clusterings(cls: list, po: np.ndarray) -> Clustering:
+    """The pieces' initial parts side by side; the error curve is the largest piece's."""
+    jo = _offsets([c.n_parts for c in cls])
+    main = cls[0]
+    return Clustering(
+        labels=np.concatenate([c.labels + o for c, o in zip(cls, jo, strict=False)]),
+        seeds=np.concatenate([c.seeds + o for c, o in zip(cls, po, strict=False)]), n_parts=int(jo[-1]),
+        counts=main.counts, peak_error=main.peak_error, curvature=main.curvature,
+        errors=np.concatenate([c.errors for c in cls]), candidates={},
+    )
+
+
+def _stitch_boundary(subs: list, jo: np.ndarray) -> dict | None:
+    """The pieces' Sec. 6.2 supports and patch groups side by side (None unless every piece has them)."""
+    if any(d.boundary is None for d in subs):
+        return None
+    sups = [d.boundary["supports"] for d in subs]
+    kernel = np.concatenate([np.where(s.kernel >= 0, s.kernel + o, -1) for s, o in zip(sups, jo, strict=False)])
+    support = sp.block_diag([sp.csr_matrix(s.support) for s in sups]).toarray().astype(bool)
+    groups = [[int(p) + int(o) for p in g] for d, o in zip(subs, jo, strict=False) for g in d.boundary["groups"]]
+    return {"supports": Supports(kernel, support, np.concatenate([s.radius for s in sups])), "groups": groups}
+
+
+def _stitch_trees(subs: list, jo: np.ndarray) -> list | None:
+    """The pieces' hierarchies as one forest, node ids and parts renumbered (None unless every piece has one)."""
+    if any(d.hierarchy is None for d in subs):
+        return None
+    out, base = [], 0
+    for d, o in zip(subs, jo, strict=False):
+        for node in d.hierarchy:
+            n = dict(node, id=node["id"] + base)
+            if node.get("parent") is not None and node["parent"] >= 0:
+                n["parent"] = node["parent"] + base
+            if "children" in node:
+                n["children"] = [c + base for c in node["children"]]
+            if node.get("part", -1) >= 0:
+                n["part"] = node["part"] + int(o)
+            out.append(n)
+        base += len(d.hierarchy)
+    return out
+
+
+def _stitch_skeletons(skels: list, ids: list, J: int) -> Skeleton | None:
+    """The pieces' skeletons as one of `J` joints, piece k's joint j numbered
+    ``ids[k][j]``; every other piece's root is carried by the first's."""
+    if any(s is None for s in skels):
+        return None
+    parents = np.full(J, -1, np.int64)
+    heads, tails, nodes = (np.zeros((J, 3)) for _ in range(3))
+    for s, m in zip(skels, ids, strict=True):
+        parents[m] = np.where(s.parents >= 0, m[np.maximum(s.parents, 0)], -1)
+        heads[m], tails[m], nodes[m] = s.heads, s.tails, s.nodes
+    root = int(ids[0][skels[0].root])
+    carried = [int(m[s.root]) for s, m in zip(skels[1:], ids[1:], strict=True)]
+    parents[carried] = root
+    edges = [m[s.edges] for s, m in zip(skels, ids, strict=True)] + [np.array([[root, r] for r in carried], np.int64).reshape(-1, 2)]
+    weights = [s.edge_weights for s in skels] + [np.full(len(carried), np.inf)]
+    return Skeleton(parents, root, heads, tails, nodes, np.concatenate(edges).astype(np.int64).reshape(-1, 2),
+                    np.concatenate(weights))
 
 
 @dataclass(frozen=True)
@@ -489,10 +647,35 @@ def _knee_parts(st: _Stage, cl, params: dict):
     return point_labels, boundary, tree, forms, forms_labels
 
 
+def _piece_state(state: dict, k: int) -> tuple[dict, np.ndarray]:
+    """Piece k of a saved state (:mod:`modalparts.export.state`) as a state of
+    one piece, and the input vertices it holds (those whose analysis point is
+    in it); its labels keep their global ids."""
+    lo, hi = (int(v) for v in state["piece_points"][k:k + 2])
+    K = int(np.isfinite(state["values"][k]).sum())
+    held = np.flatnonzero((state["vertex_map"] >= lo) & (state["vertex_map"] < hi))
+    faces = state["input_faces"]
+    if faces is not None:
+        new = np.full(len(state["input_points"]), -1, np.int64)
+        new[held] = np.arange(len(held))
+        faces = new[faces]
+        faces = faces[(faces >= 0).all(axis=1)]
+    pf = state.get("faces")
+    if pf is not None:
+        pf = pf[(pf >= lo).all(axis=1) & (pf < hi).all(axis=1)] - lo
+    sub = {**state, "points": state["points"][lo:hi], "W": state["W"][lo:hi, lo:hi].tocsr(),
+           "vectors": state["vectors"][3 * lo:3 * hi, :K], "values": state["values"][k, :K],
+           "articulation": state["articulation"][k, :K], "cluster_modes": int(state["cluster_modes"][k]),
+           "point_labels": state["point_labels"][lo:hi], "vertex_map": state["vertex_map"][held] - lo,
+           "input_points": state["input_points"][held], "input_faces": faces, "faces": pf}
+    return sub, held
+
+
 def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max_parts: int = 8):
     """Split one part of a saved decomposition (``modes.npz``) with the fields
     optimized for it (Sec. 6.1) and the clustering of Sec. 5.2 restricted to
-    it, without recomputing the global modes (the paper's interactive refinement).
+    it, without recomputing the global modes (the paper's interactive
+    refinement); in a file of several pieces, with the modes of the part's piece.
 
     Returns ``(point_labels, info)``: the analysis points' new labels (the
     first sub-part keeps the id `part`, the others get new ids at the end)
@@ -503,30 +686,47 @@ def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max
     check_int(part, "part", 0, f"a part id in 0..{n_old - 1}")
     if part >= n_old:
         raise InputError(f"`part` must be a part id in 0..{n_old - 1}, got {part!r}")
-    region = labels == part
+    k = int(np.searchsorted(state["piece_points"], np.flatnonzero(labels == part)[0], side="right")) - 1
+    st, _ = _piece_state(state, k)
+    lo = int(state["piece_points"][k])
+    ids, local = np.unique(st["point_labels"], return_inverse=True)  # the piece's parts as 0..j-1
+    region = local == np.searchsorted(ids, part)
     if region.sum() < 12:
         raise InputError(f"part {part} has only {int(region.sum())} points; too few to split")
-    points, W = state["points"], state["W"]
+    points, W = st["points"], st["W"]
     ops = arap_operators(points, W)
-    sub, kappa1 = refine_part(ops, points, state["vectors"], region, W, _lengths(points, W), n_parts=n_parts,
-                              max_parts=max_parts, cluster_modes=int(state["cluster_modes"]))
+    sub, kappa1 = refine_part(ops, points, st["vectors"], region, W, _lengths(points, W), n_parts=n_parts,
+                              max_parts=max_parts, cluster_modes=st["cluster_modes"])
     sub = merge_small_parts(sub, W, _min_part_size(len(points)))
-    k = int(sub.max()) + 1
-    new_ids = [part] + list(range(n_old, n_old + k - 1))
-    labels[region] = np.asarray(new_ids)[sub[region]]
-    if state.get("creases") and k > 1:
+    n_new = int(sub.max()) + 1
+    new_ids = [part] + list(range(n_old, n_old + n_new - 1))
+    glob = np.concatenate([ids, new_ids[1:]])  # local id -> global id
+    local[region] = np.concatenate([[np.searchsorted(ids, part)], len(ids) + np.arange(n_new - 1)])[sub[region]]
+    if st.get("creases") and n_new > 1:
         # the new boundaries, like the saved ones, onto the creases nearby
-        cut = _crease_cut(state["input_points"], state["input_faces"], points, state.get("faces"),
-                          state["vertex_map"], W, bool(state["subsampled"]))
-        moved = snap_to_creases(points, labels, only=new_ids, **cut)
-        if all((moved == p).any() for p in new_ids):
-            labels = moved
+        cut = _crease_cut(st["input_points"], st["input_faces"], points, st.get("faces"), st["vertex_map"], W,
+                          bool(st["subsampled"]))
+        mine = [int(np.searchsorted(ids, part))] + list(range(len(ids), len(glob)))
+        moved = snap_to_creases(points, local, only=mine, **cut)
+        if all((moved == p).any() for p in mine):
+            local = moved
+    labels[lo:lo + len(points)] = glob[local]
     return labels, {"part": int(part), "new_parts": new_ids, "kappa1": kappa1}
 
 
 def rig_saved(state: dict, point_labels: np.ndarray) -> tuple[np.ndarray, Skeleton]:
-    """Weights per input vertex (float32) and skeleton for new labels of a saved decomposition."""
-    points, W = state["points"], state["W"]
-    pw, skel = rig(points, W, state["vectors"], state["articulation"], point_labels,
-                   n_fields=int(state["cluster_modes"]))
-    return _skin(pw, points, state["vertex_map"], state["input_points"], state["subsampled"]), skel
+    """Weights per input vertex (float32) and skeleton for new labels of a saved
+    decomposition, each piece of the file rigged with its own modes."""
+    J = int(point_labels.max()) + 1
+    skin = np.zeros((len(state["input_points"]), J), np.float32)
+    skels, ids = [], []
+    for k in range(len(state["piece_points"]) - 1):
+        st, held = _piece_state(state, k)
+        lo = int(state["piece_points"][k])
+        glob, local = np.unique(point_labels[lo:lo + len(st["points"])], return_inverse=True)
+        pw, skel = rig(st["points"], st["W"], st["vectors"], st["articulation"], local,
+                       n_fields=st["cluster_modes"])
+        skin[np.ix_(held, glob)] = _skin(pw, st["points"], st["vertex_map"], st["input_points"], st["subsampled"])
+        skels.append(skel)
+        ids.append(glob)
+    return skin, _stitch_skeletons(skels, ids, J)

@@ -101,22 +101,25 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     ax.set_title("local rigidity (Fig. 3): red = rigid", fontsize=10)
 
     ax = fig.add_subplot(gs[0, 3])
-    c = dec.clustering
+    # a file of several pieces: the error curve and the modes are its largest piece's (by area)
+    main = dec.pieces[0] if dec.pieces else dec
+    of = f" (largest of {len(dec.pieces)} pieces)" if dec.pieces else ""
+    c = main.clustering
     ax.semilogy(c.counts, c.peak_error, "o-", color="C0", ms=3)
-    ax.axvline(dec.clustering.n_parts, color="C3", lw=1, ls="--")
+    ax.axvline(c.n_parts, color="C3", lw=1, ls="--")
     ax.set_xlabel("parts")
     ax.set_ylabel("local error (99th percentile)", color="C0")
     ax2 = ax.twinx()
     ax2.plot(c.counts, c.curvature, "s-", color="C1", ms=3)
     ax2.set_ylabel("knee score of log error", color="C1")
-    final = "" if dec.n_parts == dec.clustering.n_parts else f", final {dec.n_parts}"
+    final = "" if main.n_parts == c.n_parts else f", final {main.n_parts}"
     start = dec.parameters.get("initial_parts") or dec.parameters.get("n_parts")
     support = dec.parameters.get("count") == "support"
     how = "given" if start is not None else ("over-segmented into" if support else "chosen")
-    ax.set_title(f"error curve (Fig. 4): {how} {dec.clustering.n_parts}{final}", fontsize=10)
+    ax.set_title(f"error curve (Fig. 4): {how} {c.n_parts}{final}{of}", fontsize=10)
 
-    m = dec.modes
-    diag = float(np.linalg.norm(np.ptp(prep.points, axis=0)))
+    m, mp_ = main.modes, main.prepared
+    diag = float(np.linalg.norm(np.ptp(mp_.points, axis=0)))
     # the three lowest modes and one from the middle of the spectrum
     show = list(range(min(3, m.n_modes)))
     if m.n_modes > 3:
@@ -125,9 +128,10 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
         ax = fig.add_subplot(gs[1, col])
         v = m.field(k)
         mag = np.linalg.norm(v, axis=1)
-        disp = prep.points + v * (0.08 * diag / max(mag.max(), 1e-300))
-        draw_shape(ax, disp, prep.faces, _scalar_colors(mag, "magma"), frame)
-        ax.set_title(f"mode {k + 1} (Fig. 2): lambda={m.values[k]:.3g}, a={dec.articulation[k]:.2f}", fontsize=9)
+        disp = mp_.points + v * (0.08 * diag / max(mag.max(), 1e-300))
+        draw_shape(ax, disp, mp_.faces, _scalar_colors(mag, "magma"), frame)
+        where = " of the largest piece" if dec.pieces else " (Fig. 2)"
+        ax.set_title(f"mode {k + 1}{where}: lambda={m.values[k]:.3g}, a={main.articulation[k]:.2f}", fontsize=9)
     if dec.boundary is not None:
         _boundary_row(fig, gs, dec, frame)
     if dec.skeleton is not None:

@@ -54,6 +54,11 @@ class Decomposition:
     parameters : dict
     timings : dict
         Seconds per stage: ``modes``, ``clustering``, ``total`` and more.
+    pieces : tuple of Decomposition
+        For a mesh of several separate pieces, each piece's own decomposition
+        (the largest in area first; parts, joints and analysis points are numbered piece
+        after piece, and `modes`, `articulation` and the error curve are the
+        first piece's); empty for one piece.
     """
 
     shape: Shape
@@ -73,6 +78,7 @@ class Decomposition:
     skeleton: object = None
     parameters: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
+    pieces: tuple = ()
 
     @property
     def error_curve(self) -> dict:

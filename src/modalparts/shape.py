@@ -29,6 +29,7 @@ __all__ = [
     "nearest_seed",
     "spread_sample",
     "prepare",
+    "pieces",
     "MESH_FORMATS",
     "POINT_FORMATS",
 ]
@@ -284,6 +285,57 @@ class Prepared:
     boundary: np.ndarray | None = None
 
 
+def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct points of `shape` (quantized at 1e-9 of the diagonal, in the
+    file order of their first occurrence) and each input vertex's index among them."""
+    points, scale = shape.points, shape.diagonal
+    if scale <= 0:
+        raise InputError("degenerate geometry: all points coincide")
+    keys = np.round((points - points.min(0)) / (scale * 1e-9)).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return points[first[order]], rank[inverse.ravel()]
+
+
+def _clean_faces(points: np.ndarray, faces: np.ndarray, diagonal: float) -> tuple[np.ndarray, int]:
+    """`faces` without those that repeat a vertex or have (next to) no area, and how many went."""
+    ok = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
+    tri = points[faces]
+    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    ok &= area2 > 1e-14 * diagonal**2
+    return faces[ok], int((~ok).sum())
+
+
+def pieces(shape: Shape, *, min_component: float = 0.01) -> list[np.ndarray]:
+    """The separate pieces of a mesh that :func:`prepare` analyses: for each
+    connected piece (duplicate vertices merged, degenerate faces left out) of
+    at least `min_component` of the used vertices, the indices of its input
+    vertices, ascending; the piece of the largest area first. A point cloud, or a mesh of one
+    such piece, is one piece of all its vertices."""
+    every = [np.arange(len(shape.points))]
+    if shape.faces is None:
+        return every
+    upoints, merged = _merge_duplicates(shape)
+    faces, _ = _clean_faces(upoints, merged[shape.faces], shape.diagonal)
+    if len(faces) == 0:
+        return every
+    n_comp, comp = _components(len(upoints), mesh_edges(faces))
+    used = np.zeros(len(upoints), bool)
+    used[faces.ravel()] = True
+    sizes = np.bincount(comp[used], minlength=n_comp)
+    big = np.flatnonzero(sizes >= max(min_component * used.sum(), MIN_POINTS))
+    if len(big) < 2:
+        return every
+    tri = upoints[faces]
+    area = np.bincount(comp[faces[:, 0]], np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
+                                                          axis=1), minlength=n_comp)
+    big = big[np.argsort(-area[big], kind="stable")]
+    on_input = comp[merged]
+    return [np.flatnonzero(on_input == c) for c in big]
+
+
 def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01) -> Prepared:
     """Clean `shape` and reduce it to at most about `max_points` analysis points.
 
@@ -309,36 +361,17 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
     Prepared
     """
     max_points = check_int(max_points, "max_points", 100)
-    points = shape.points
-    n_in = len(points)
     notes = []
-    # merge duplicates: quantize at 1e-9 of the diagonal, unique rows
-    scale = max(shape.diagonal, 1e-300)
-    if shape.diagonal <= 0:
-        raise InputError("degenerate geometry: all points coincide")
-    keys = np.round((points - points.min(0)) / (scale * 1e-9)).astype(np.int64)
-    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
-    order = np.argsort(first)  # keep the file order of the first occurrences
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    merged_of_input = rank[inverse]
-    upoints = points[first[order]]
-    if len(upoints) < n_in:
-        notes.append(f"merged {n_in - len(upoints)} duplicate vertices")
+    upoints, merged_of_input = _merge_duplicates(shape)
+    if len(upoints) < len(shape.points):
+        notes.append(f"merged {len(shape.points) - len(upoints)} duplicate vertices")
     if len(upoints) < MIN_POINTS:
         raise InputError(f"too few distinct points: {len(upoints)}, at least {MIN_POINTS} are needed")
-
     faces = None
     if shape.faces is not None:
-        f = merged_of_input[shape.faces]
-        ok = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])
-        tri = upoints[f]
-        area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-        ok &= area2 > 1e-14 * scale**2
-        if (~ok).sum():
-            notes.append(f"dropped {int((~ok).sum())} degenerate faces")
-        faces = f[ok]
+        faces, n_bad = _clean_faces(upoints, merged_of_input[shape.faces], shape.diagonal)
+        if n_bad:
+            notes.append(f"dropped {n_bad} degenerate faces")
         if len(faces) == 0:
             raise InputError("degenerate geometry: every face has zero area")
 

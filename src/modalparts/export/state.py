@@ -1,6 +1,12 @@
 """modes.npz: what a later `modalparts refine` needs, so the global modes are
 never recomputed (the input geometry, the analysis points and their
-neighbourhood weights, the modes and the current labels)."""
+neighbourhood weights, the modes and the current labels).
+
+A file of several pieces (``Decomposition.pieces``) keeps each piece's own
+modes: ``piece_points`` are the offsets of the pieces' analysis points, the
+rows of piece k in ``vectors`` hold its modes in the first columns (zeros
+after them), and ``values``, ``articulation`` (row k, NaN-padded) and
+``cluster_modes`` (entry k) are per piece."""
 
 from __future__ import annotations
 
@@ -14,6 +20,16 @@ __all__ = ["save_state", "write_state", "load_state"]
 
 def save_state(path, dec) -> None:
     """Write the state of a fresh :class:`~modalparts.Decomposition`."""
+    decs = dec.pieces or (dec,)
+    K = max(d.modes.n_modes for d in decs)
+    vectors = np.zeros((3 * len(dec.prepared.points), K), np.float32)
+    values, articulation = np.full((len(decs), K), np.nan), np.full((len(decs), K), np.nan)
+    row = 0
+    for k, d in enumerate(decs):
+        v = d.modes.vectors
+        vectors[row:row + len(v), :v.shape[1]] = v
+        values[k, :v.shape[1]], articulation[k, :v.shape[1]] = d.modes.values, d.articulation
+        row += len(v)
     write_state(
         path,
         {
@@ -22,11 +38,12 @@ def save_state(path, dec) -> None:
             "points": dec.prepared.points,
             "vertex_map": dec.prepared.vertex_map,
             "W": dec.weights,
-            "values": dec.modes.values,
-            "vectors": dec.modes.vectors,
-            "articulation": dec.articulation,
+            "values": values,
+            "vectors": vectors,
+            "articulation": articulation,
             "point_labels": dec.point_labels,
-            "cluster_modes": dec.parameters.get("cluster_modes", 20),
+            "cluster_modes": [d.parameters.get("cluster_modes", 20) for d in decs],
+            "piece_points": np.cumsum([0] + [len(d.prepared.points) for d in decs]),
             "subsampled": dec.prepared.subsampled,
             "faces": dec.prepared.faces,
             "creases": bool(dec.parameters.get("creases", False) and dec.parameters.get("refine", False)),
@@ -51,7 +68,8 @@ def write_state(path, state: dict) -> None:
         vectors=np.asarray(state["vectors"]).astype(np.float32),
         articulation=state["articulation"],
         point_labels=state["point_labels"],
-        cluster_modes=np.int64(state["cluster_modes"]),
+        cluster_modes=np.atleast_1d(np.asarray(state["cluster_modes"], np.int64)),
+        piece_points=np.asarray(state.get("piece_points", [0, len(state["points"])]), np.int64),
         subsampled=np.bool_(state.get("subsampled", False)),
         faces=np.zeros((0, 3), np.int64) if state.get("faces") is None else state["faces"],
         creases=np.bool_(state.get("creases", False)),
@@ -67,6 +85,10 @@ def load_state(path) -> dict:
     n = len(s["points"])
     s["W"] = sp.csr_matrix((s.pop("w_data"), s.pop("w_indices"), s.pop("w_indptr")), shape=(n, n))
     s["vectors"] = s["vectors"].astype(np.float64)
+    # files of one piece written before pieces were kept apart: 1-D values, one count
+    s["values"], s["articulation"] = np.atleast_2d(s["values"]), np.atleast_2d(s["articulation"])
+    s["cluster_modes"] = np.atleast_1d(s["cluster_modes"])
+    s.setdefault("piece_points", np.array([0, n], np.int64))
     s["subsampled"] = bool(s.get("subsampled", False))
     s["creases"] = bool(s.get("creases", False))  # older files: no crease snapping on refine
     for key in ("input_faces", "faces"):
