@@ -296,3 +296,11 @@ def test_a_mirror_image_and_a_mirror_symmetric_shape():
     assert rand_distance(dec.labels, dec.labels[image]) <= 0.02
     flipped = decompose(Shape(p * [-1.0, 1.0, 1.0], f[:, ::-1]), rigging=False)
     assert rand_distance(flipped.labels, dec.labels) <= 0.02
+
+
+def test_points_left_without_a_part_take_their_nearest_points():
+    from modalparts.pipeline import _labelled
+
+    points = np.array([[0.0, 0, 0], [1, 0, 0], [0.1, 0, 0], [0.9, 0, 0]])
+    assert _labelled(points, np.array([0, 1, -1, -1])).tolist() == [0, 1, 0, 1]
+    assert _labelled(points, np.full(4, -1)).tolist() == [0, 0, 0, 0]

@@ -135,6 +135,20 @@ def _min_part_size(n: int) -> int:
     return max(8, int(0.002 * n))
 
 
+def _labelled(points: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """`labels` with every point a stage left without a part (-1: a piece of the
+    graph no seed reached) given its nearest labelled point's part."""
+    free = labels < 0
+    if not free.any() or free.all():
+        return labels if not free.all() else np.zeros_like(labels)
+    from scipy.spatial import cKDTree
+
+    log.info("labels: %d points without a part take their nearest point's", int(free.sum()))
+    out = labels.copy()
+    out[free] = labels[~free][cKDTree(points[~free]).query(points[free])[1]]
+    return out
+
+
 def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels: np.ndarray, *,
         n_fields: int = 20, ops=None, timings: dict | None = None,
         forms: tuple[np.ndarray, np.ndarray] | None = None, data=None) -> tuple[np.ndarray, Skeleton]:
@@ -344,6 +358,7 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         point_labels, boundary, tree, forms, forms_labels = _support_parts(stage, cl, params)
     else:
         point_labels, boundary, tree, forms, forms_labels = _knee_parts(stage, cl, params)
+    point_labels = _labelled(prep.points, point_labels)
     skin = skel = None
     if params["rigging"]:
         t = time.perf_counter()
