@@ -12,6 +12,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from contextlib import contextmanager
 from importlib import resources
@@ -298,6 +299,17 @@ def _read_stiffness(path):
     return np.asarray(values, dtype=float).ravel()
 
 
+def _import_writers(preview: bool) -> None:
+    """Import the modules that write the outputs (run in a thread)."""
+    import importlib
+
+    try:
+        for name in ("modalparts.export", "modalparts.export.gltf") + (("modalparts.render",) if preview else ()):
+            importlib.import_module(name)
+    except Exception:  # noqa: BLE001 - the writer's own import reports it, in one line
+        pass
+
+
 def _run_decompose(args, input_path: Path, outdir: Path) -> int:
     from .pipeline import decompose
     from .shape import load
@@ -308,6 +320,9 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
     log.info("loaded %s: %d points, %s faces", input_path.name, len(shape.points),
              "no" if shape.faces is None else len(shape.faces))
     stiffness = _read_stiffness(args.stiffness) if args.stiffness else None
+    # the writers' imports (matplotlib the largest, 0.3 s) load beside the eigensolve, whose
+    # factorized solves leave the interpreter to other threads
+    threading.Thread(target=_import_writers, args=(not args.no_preview,), daemon=True).start()
     dec = decompose(
         shape,
         stiffness=stiffness,

@@ -540,7 +540,8 @@ def _stitch_skeletons(skels: list, ids: list, J: int) -> Skeleton | None:
     root = int(ids[0][skels[0].root])
     carried = [int(m[s.root]) for s, m in zip(skels[1:], ids[1:], strict=True)]
     parents[carried] = root
-    edges = [m[s.edges] for s, m in zip(skels, ids, strict=True)] + [np.array([[root, r] for r in carried], np.int64).reshape(-1, 2)]
+    bridges = np.array([[root, r] for r in carried], np.int64).reshape(-1, 2)
+    edges = [m[s.edges] for s, m in zip(skels, ids, strict=True)] + [bridges]
     weights = [s.edge_weights for s in skels] + [np.full(len(carried), np.inf)]
     return Skeleton(parents, root, heads, tails, nodes, np.concatenate(edges).astype(np.int64).reshape(-1, 2),
                     np.concatenate(weights))

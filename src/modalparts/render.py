@@ -80,7 +80,9 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     frame = view_frame(prep.points)
     rows = 2 + (dec.boundary is not None) + (dec.skeleton is not None)
     fig = plt.figure(figsize=(16, 9 + 4 * (rows - 2)), dpi=100)
-    gs = fig.add_gridspec(rows, 4, height_ratios=[1.25, 1, 1, 1][:rows])
+    # fixed margins: matplotlib's tight layout measures every title and tick first (a third of the time)
+    gs = fig.add_gridspec(rows, 4, height_ratios=[1.25, 1, 1, 1][:rows], left=0.01, right=0.955, bottom=0.01,
+                          top=0.97, wspace=0.18, hspace=0.16)
     colors = part_colors(dec.n_parts)
     if shape.faces is not None:
         big = len(shape.faces) > PREVIEW_FACES and prep.faces is not None
@@ -136,7 +138,6 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
         _boundary_row(fig, gs, dec, frame)
     if dec.skeleton is not None:
         _rig_row(fig, gs[rows - 1, :], dec, frame, big)
-    fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
 
