@@ -9,6 +9,7 @@ back to every input vertex, so every output stays indexed like the input.
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,16 +54,23 @@ class Shape:
         Triangles (vertex indices) of a mesh; ``None`` for a point cloud.
     name : str, default="shape"
         A label for logs and outputs (the file stem when loaded).
+    polygon_of : (F,) int64 or None
+        For each triangle the number of the file's face it came from, when the
+        file has faces of more than three vertices (the loader splits them into
+        triangles); every number ``0..P-1`` has a triangle. ``None`` when each
+        triangle is a face of the file. Per-face outputs (``faces.seg``) follow it.
     """
 
     points: np.ndarray
     faces: np.ndarray | None = None
     name: str = "shape"
+    polygon_of: np.ndarray | None = None
 
     def __post_init__(self):
         points, faces = _validate(self.points, self.faces)
         object.__setattr__(self, "points", points)
         object.__setattr__(self, "faces", faces)
+        object.__setattr__(self, "polygon_of", _check_polygon_of(self.polygon_of, faces))
 
     @property
     def is_mesh(self) -> bool:
@@ -115,6 +123,22 @@ def _validate(points, faces):
     return np.ascontiguousarray(points), faces
 
 
+def _check_polygon_of(polygon_of, faces):
+    if polygon_of is None:
+        return None
+    polygon_of = np.asarray(polygon_of)
+    n_faces = 0 if faces is None else len(faces)
+    if polygon_of.shape != (n_faces,) or not np.issubdtype(polygon_of.dtype, np.integer):
+        raise InputError(f"`polygon_of` should hold one integer per face ({n_faces}), "
+                         f"got shape {polygon_of.shape} of {polygon_of.dtype}")
+    if faces is None:
+        return None
+    polygon_of = polygon_of.astype(np.int64)
+    if polygon_of.min() < 0 or not np.bincount(polygon_of).all():
+        raise InputError("`polygon_of` should number the polygons 0..P-1, each with a triangle")
+    return polygon_of
+
+
 def as_shape(obj) -> Shape:
     """Return `obj` as a :class:`Shape` (a Shape, a path, or an (N, 3) array)."""
     if isinstance(obj, Shape):
@@ -127,9 +151,11 @@ def as_shape(obj) -> Shape:
 def load(path) -> Shape:
     """Read a mesh or a point cloud from disk.
 
-    Meshes: OBJ, OFF, PLY, STL, glTF/GLB (through trimesh, with the file's
-    vertex order kept). Point clouds: PLY without faces, XYZ / PTS / TXT text
-    (the first three columns of each row), NPY ``(N, 3)``.
+    Meshes: OBJ, OFF, PLY (``face`` polygons and ``tristrips``), STL,
+    glTF/GLB. OBJ, OFF and PLY are read here so the vertices stay in file
+    order and each polygon's triangles are known (:attr:`Shape.polygon_of`);
+    STL and glTF through trimesh. Point clouds: PLY without faces, XYZ / PTS / TXT text (the first
+    three columns of each row), NPY ``(N, 3)``.
 
     Parameters
     ----------
@@ -157,11 +183,14 @@ def load(path) -> Shape:
             f"unknown format {suffix or '(no suffix)'!r} of {path.name}; "
             f"supported: {', '.join(known)}"
         )
+    polygon_of = None
     try:
         if suffix == ".npy":
             points, faces = np.load(path, allow_pickle=False), None
         elif suffix in (".xyz", ".pts", ".txt"):
             points, faces = _load_text_points(path), None
+        elif suffix in _READERS:
+            points, faces, polygon_of = _READERS[suffix](path)
         else:
             points, faces = _load_trimesh(path, suffix)
     except InputError:
@@ -169,7 +198,7 @@ def load(path) -> Shape:
     except Exception as exc:  # a parser's own error: report it in one line
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(f"cannot read {path.name}: {msg}") from None
-    return Shape(points, faces, name=path.stem)
+    return Shape(points, faces, name=path.stem, polygon_of=polygon_of)
 
 
 def _load_text_points(path: Path) -> np.ndarray:
@@ -192,6 +221,291 @@ def _load_text_points(path: Path) -> np.ndarray:
     if not rows:
         raise InputError(f"{path.name} holds no points")
     return np.array(rows)
+
+
+_SPACE = np.zeros(256, bool)
+_SPACE[list(b" \t\n\r\x0b\x0c")] = True  # the bytes bytes.split() splits at
+
+
+def _token_rows(text: bytes, dtype=np.float64):
+    """The numbers of each line of `text` at once: ``(values, start, count)``,
+    the whitespace-separated values as `dtype` and, per line (empty ones
+    included), where its values begin and how many it has."""
+    if not text:
+        return np.zeros(0, dtype), np.zeros(1, np.int64), np.zeros(1, np.int64)
+    b = np.frombuffer(text, np.uint8)
+    space = _SPACE[b]
+    first = np.flatnonzero(~space & np.concatenate([[True], space[:-1]]))  # each value's first byte
+    line = np.searchsorted(np.flatnonzero(b == 10), first)
+    count = np.bincount(line, minlength=int((b == 10).sum()) + 1)
+    return np.array(text.split(), dtype=dtype), np.cumsum(count) - count, count
+
+
+def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """``first[i], first[i] + 1, ..., first[i] + count[i] - 1`` for every i, concatenated."""
+    count = np.asarray(count, np.int64)
+    return np.repeat(np.asarray(first, np.int64) - (np.cumsum(count) - count), count) + np.arange(count.sum())
+
+
+def _as_index(values: np.ndarray, name: str) -> np.ndarray:
+    idx = values.astype(np.int64)
+    if (idx != values).any():
+        raise InputError(f"{name}: a face holds a vertex index that is not an integer")
+    return idx
+
+
+def _polygons(count: np.ndarray, index: np.ndarray, name: str):
+    """Triangles of polygons given one after another (polygon i: the next
+    ``count[i]`` entries of `index`): the fan ``(v0, vj, vj+1)`` of each, in file
+    order, and for each triangle its polygon's number (``None`` when every
+    polygon is a triangle). Faces of fewer than three vertices are left out
+    (and not numbered)."""
+    count = np.asarray(count, np.int64)
+    start = np.cumsum(count) - count
+    short = count < 3
+    if short.any():
+        log.warning("%s: %d faces of fewer than 3 vertices left out", name, int(short.sum()))
+        count, start = count[~short], start[~short]
+    n = count - 2
+    poly = np.repeat(np.arange(len(count)), n)
+    j = _ranges(np.zeros(len(n), np.int64), n)
+    base = start[poly]
+    faces = np.column_stack([index[base], index[base + j + 1], index[base + j + 2]])
+    return faces, (None if (count == 3).all() else poly)
+
+
+def _strips(index: np.ndarray) -> np.ndarray:
+    """Triangles of triangle strips, all in one array and separated by -1 (PLY's
+    ``tristrips``): each three consecutive indices of a strip, every second one
+    turned so the strip keeps one orientation (v0 v1 v2, v2 v1 v3, v2 v3 v4, ...);
+    degenerate ones (the joins of strips) dropped."""
+    idx = np.asarray(index, np.int64)
+    if len(idx) < 3:
+        return np.zeros((0, 3), np.int64)
+    at = np.arange(len(idx))
+    pos = at - np.maximum.accumulate(np.where(idx < 0, at, -1)) - 1  # place in its strip
+    tri = np.column_stack([idx[:-2], idx[1:-1], idx[2:]])
+    odd = pos[:-2] % 2 == 1
+    tri[odd] = tri[odd][:, [1, 0, 2]]
+    ok = (tri >= 0).all(axis=1) & (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])
+    return tri[ok]
+
+
+def _load_obj(path: Path):
+    """OBJ's ``v`` lines (one vertex each, in file order) and ``f`` lines (their
+    polygons, triangulated here: trimesh regroups faces by material and sorts
+    triangles before quads, and a file of several materials comes back as
+    meshes that each repeat the vertices)."""
+    data = path.read_bytes()
+    vlines = re.findall(rb"^[ \t]*v[ \t]([^\r\n#]*)", data, re.M)
+    flines = re.findall(rb"^[ \t]*f[ \t]([^\r\n#]*)", data, re.M)
+    values, start, count = _token_rows(b"\n".join(vlines))
+    if not vlines:
+        raise InputError(f"{path.name} holds no vertices")
+    if (count < 3).any():
+        raise InputError(f"{path.name}: a 'v' line has fewer than 3 coordinates")
+    points = values[start[:, None] + np.arange(3)]
+    if not flines:
+        return points, None, None
+    # a corner is v, v/vt, v//vn or v/vt/vn: keep the v
+    idx, _, count = _token_rows(re.sub(rb"/[^ \t\r\n]*", b"", b"\n".join(flines)), np.int64)
+    if (idx < 0).any():  # relative to the vertices defined so far
+        where = [np.array([m.start() for m in re.finditer(pattern, data, re.M)])
+                 for pattern in (rb"^[ \t]*v[ \t]", rb"^[ \t]*f[ \t]")]
+        before = np.repeat(np.searchsorted(where[0], where[1]), count)
+        idx = np.where(idx < 0, before + idx, idx - 1)
+    else:
+        idx -= 1
+    return (points, *_polygons(count, idx, path.name))
+
+
+def _load_off(path: Path):
+    """OFF's vertices and polygons (``n i1 .. in`` per face line, colours after
+    them ignored), read here so polygons keep their file order."""
+    text = re.sub(rb"#[^\n]*", b"", path.read_bytes())
+    head = re.match(rb"\s*[A-Z0-9]*OFF", text)
+    if head is None:
+        raise InputError(f"cannot read {path.name}: not an OFF file (no OFF header)")
+    values, start, count = _token_rows(text[head.end():])
+    first, count = start[count > 0], count[count > 0]  # the non-empty lines
+    if len(count) == 0 or count[0] < 2:
+        raise InputError(f"cannot read {path.name}: no vertex and face counts after OFF")
+    n_v, n_f = (int(v) for v in values[first[0]:first[0] + 2])
+    if len(count) < 1 + n_v + n_f:
+        raise InputError(f"cannot read {path.name}: {n_v} vertices and {n_f} faces announced, "
+                         f"{len(count) - 1} lines follow")
+    vs, vc = first[1:1 + n_v], count[1:1 + n_v]
+    if (vc < 3).any():
+        raise InputError(f"cannot read {path.name}: a vertex line has fewer than 3 coordinates")
+    points = values[vs[:, None] + np.arange(3)]
+    if n_f == 0:
+        return points, None, None
+    fs, fc = first[1 + n_v:1 + n_v + n_f], count[1 + n_v:1 + n_v + n_f]
+    n = _as_index(values[fs], path.name)
+    if (n < 0).any() or (fc < n + 1).any():
+        raise InputError(f"cannot read {path.name}: a face line holds fewer vertex indices than it announces")
+    return (points, *_polygons(n, _as_index(values[_ranges(fs + 1, n)], path.name), path.name))
+
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+def _ply_header(data: bytes, name: str):
+    """The format, the elements ``[(name, count, [(property, type, list item type or None)])]``
+    and where the body begins."""
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        raise InputError(f"cannot read {name}: not a PLY file (no 'ply' ... 'end_header' header)")
+    body = data.index(b"\n", end) + 1 if b"\n" in data[end:] else len(data)
+    fmt, elements = None, []
+
+    def kind(word):
+        if word not in _PLY_TYPES:
+            raise InputError(f"cannot read {name}: unknown PLY type {word!r}")
+        return _PLY_TYPES[word]
+
+    for line in data[:end].decode("ascii", "replace").splitlines()[1:]:
+        w = line.split()
+        if not w or w[0] in ("comment", "obj_info"):
+            continue
+        if w[0] == "format" and len(w) > 1:
+            fmt = w[1]
+        elif w[0] == "element" and len(w) == 3 and w[2].isdigit():
+            elements.append((w[1], int(w[2]), []))
+        elif w[0] == "property" and elements and len(w) == 5 and w[1] == "list":
+            elements[-1][2].append((w[4], kind(w[2]), kind(w[3])))
+        elif w[0] == "property" and elements and len(w) == 3:
+            elements[-1][2].append((w[2], kind(w[1]), None))
+        else:
+            raise InputError(f"cannot read {name}: unexpected PLY header line {line.strip()!r}")
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise InputError(f"cannot read {name}: unknown PLY format {fmt!r}")
+    return fmt, elements, body
+
+
+def _ply_ascii(text: bytes, elements, name: str) -> dict:
+    """Every element of an ASCII PLY body, one row per (non-empty) line:
+    ``{element: {property: values, or (list values, list lengths)}}``."""
+    values, start, count = _token_rows(text)
+    start, count = start[count > 0], count[count > 0]
+    out, row = {}, 0
+    for el, n, props in elements:
+        if row + n > len(start):
+            raise InputError(f"cannot read {name}: the file ends inside its '{el}' element")
+        at, end = start[row:row + n].copy(), start[row:row + n] + count[row:row + n]
+        cols = {}
+        for prop, _, item in props:  # each property's place in every row at once
+            if (at >= end).any():
+                raise InputError(f"cannot read {name}: a row of its '{el}' element is too short")
+            if item is None:
+                cols[prop] = values[at]
+                at += 1
+            else:
+                k = _as_index(values[at], name)
+                if (k < 0).any() or (at + 1 + k > end).any():
+                    raise InputError(f"cannot read {name}: a list of its '{el}' element is longer than its row")
+                cols[prop] = (values[_ranges(at + 1, k)], k)
+                at += 1 + k
+        out[el], row = cols, row + n
+    return out
+
+
+def _ply_binary(data: bytes, offset: int, elements, order: str, name: str) -> dict:
+    """Every element of a binary PLY body, as :func:`_ply_ascii`. Rows of fixed
+    size are read at once; an element with lists is read in runs of rows whose
+    lists have the same lengths (usually one run: all triangles, or one row of
+    strips), each run at once."""
+    out = {}
+    for el, n, props in elements:
+        cols = {prop: [] for prop, _, _ in props}
+        done, window = 0, 256
+        while done < n:
+            fields, at = [], offset  # the layout of the row at `offset`: each list's length in turn
+            for prop, kind, item in props:
+                if item is None:
+                    fields.append((prop, order + kind))
+                    at += np.dtype(kind).itemsize
+                    continue
+                if at + np.dtype(kind).itemsize > len(data):
+                    raise InputError(f"cannot read {name}: the file ends inside its '{el}' element")
+                k = int(np.frombuffer(data, order + kind, 1, at)[0])
+                if k < 0:
+                    raise InputError(f"cannot read {name}: a list of its '{el}' element has length {k}")
+                fields.append((prop, [("n", order + kind), ("v", order + item, (k,))]))
+                at += np.dtype(kind).itemsize + k * np.dtype(item).itemsize
+            dt = np.dtype(fields)
+            m = min(n - done, window, (len(data) - offset) // dt.itemsize) if dt.itemsize else n - done
+            if m < 1:
+                raise InputError(f"cannot read {name}: the file ends inside its '{el}' element")
+            block = np.frombuffer(data, dt, m, offset)
+            same = np.ones(m, bool)
+            for prop, _, item in props:
+                if item is not None:
+                    same &= block[prop]["n"] == block[prop]["n"][0]
+            run = m if same.all() else int(np.argmin(same))
+            for prop, _, item in props:
+                part = block[prop][:run]
+                cols[prop].append(part if item is None else (part["v"].reshape(-1), part["n"].astype(np.int64)))
+            done, offset = done + run, offset + run * dt.itemsize
+            window = 2 * window if run == m else 256
+        out[el] = {prop: _joined(cols[prop], item is not None) for prop, _, item in props}
+    return out
+
+
+def _joined(parts: list, is_list: bool):
+    if not is_list:
+        return np.concatenate(parts) if parts else np.zeros(0)
+    if not parts:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate([v for v, _ in parts]), np.concatenate([k for _, k in parts])
+
+
+def _load_ply(path: Path):
+    """A PLY's vertices and its ``face`` polygons and ``tristrips``, read here:
+    trimesh drops strips, misreads binary lists of mixed lengths and sorts
+    triangles before quads. Another element of vertex index lists (a scan's
+    ``range_grid``) is an error rather than a point cloud."""
+    data = path.read_bytes()
+    fmt, elements, body = _ply_header(data, path.name)
+    if fmt == "ascii":
+        els = _ply_ascii(data[body:], elements, path.name)
+    else:
+        els = _ply_binary(data, body, elements, "<" if fmt == "binary_little_endian" else ">", path.name)
+    vertex = els.get("vertex", {})
+    if not all(c in vertex for c in "xyz"):
+        raise InputError(f"cannot read {path.name}: no 'vertex' element with x, y and z")
+    points = np.column_stack([np.asarray(vertex[c], np.float64) for c in "xyz"])
+    tris, numbers, n_faces, polygons = [], [], 0, False
+    for el, n, props in elements:
+        lists = [prop for prop, _, item in props if item is not None]
+        key = next((p for p in lists if p in ("vertex_indices", "vertex_index")), None)
+        if n == 0 or el == "vertex" or (key is None and el not in ("face", "tristrips")):
+            continue
+        if key is None or el not in ("face", "tristrips"):
+            raise InputError(f"cannot read {path.name}: its '{el}' element ({n} rows) is not read as faces "
+                             "(only 'face' and 'tristrips' lists of vertex_indices are)")
+        index, count = els[el][key]
+        index = _as_index(np.asarray(index), path.name)
+        if el == "face":
+            faces, poly = _polygons(count, index, path.name)
+            polygons |= poly is not None
+            poly = np.arange(len(faces)) if poly is None else poly
+        else:  # the rows of strips, -1 between them as between the strips in a row
+            flat = np.full(len(index) + len(count), -1, np.int64)
+            flat[_ranges(np.cumsum(count + 1) - (count + 1), count)] = index
+            faces = _strips(flat)
+            poly = np.arange(len(faces))
+        tris.append(faces)
+        numbers.append(poly + n_faces)
+        n_faces += int(poly.max()) + 1 if len(poly) else 0
+    if not tris:
+        return points, None, None
+    return points, np.concatenate(tris), (np.concatenate(numbers) if polygons else None)
+
+
+_READERS = {".obj": _load_obj, ".off": _load_off, ".ply": _load_ply}
 
 
 def _load_trimesh(path: Path, suffix: str):

@@ -1,0 +1,117 @@
+"""Input files users really have (issue 19): skinned glTF scenes, Draco glbs,
+PLY triangle strips, quad and polygon meshes, a glTF without its buffer. Each
+test writes its files itself."""
+
+import struct
+
+import numpy as np
+import pytest
+import trimesh
+
+from modalparts import InputError, Shape, load
+
+# --- PLY triangle strips ---------------------------------------------------------------------------------------
+
+GRID = np.array([[x, y, 0.0] for y in range(3) for x in range(4)])  # 4 x 3 vertices, row after row
+# two strips along the rows of the grid's squares, one row each, and a row holding only a degenerate join
+STRIPS = [[0, 4, 1, 5, 2, 6, 3, 7], [4, 8, 5, 9, 6, 10, 7, 11], [7, 7, 11, 11]]
+# what they draw: every second triangle turned so all face the same way, the join dropped
+STRIP_FACES = [[0, 4, 1], [1, 4, 5], [1, 5, 2], [2, 5, 6], [2, 6, 3], [3, 6, 7],
+               [4, 8, 5], [5, 8, 9], [5, 9, 6], [6, 9, 10], [6, 10, 7], [7, 10, 11]]
+
+
+def _ply(path, fmt, vertices, element, rows, count_type="uchar", extra=""):
+    """A PLY of `vertices` (float x y z) and one list element `element` of `rows` (property vertex_indices)."""
+    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+    ctype = {"uchar": "B", "int": "i"}[count_type]
+    head = (f"ply\nformat {fmt} 1.0\ncomment written by a test\nelement vertex {len(vertices)}\n"
+            "property float x\nproperty float y\nproperty float z\n"
+            f"element {element} {len(rows)}\nproperty list {count_type} int vertex_indices\n{extra}end_header\n")
+    if order is None:
+        body = "".join(" ".join(f"{c:g}" for c in v) + "\n" for v in vertices)
+        body += "".join(f"{len(r)} " + " ".join(map(str, r)) + "\n" for r in rows)
+        path.write_bytes(head.encode() + body.encode())
+    else:
+        body = np.asarray(vertices, f"{order}f4").tobytes()
+        body += b"".join(struct.pack(order + ctype, len(r)) + np.asarray(r, f"{order}i4").tobytes() for r in rows)
+        path.write_bytes(head.encode() + body)
+
+
+@pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian", "binary_big_endian"])
+def test_ply_triangle_strips(tmp_path, fmt):
+    path = tmp_path / "strips.ply"
+    _ply(path, fmt, GRID, "tristrips", STRIPS, count_type="int")
+    s = load(path)
+    np.testing.assert_array_equal(s.points, GRID)
+    np.testing.assert_array_equal(s.faces, STRIP_FACES)
+    assert s.polygon_of is None  # each triangle a face
+    # one row of strips separated by -1, as scanners write them, draws the same
+    _ply(path, fmt, GRID, "tristrips", [STRIPS[0] + [-1] + STRIPS[1] + [-1] + STRIPS[2]], count_type="int")
+    np.testing.assert_array_equal(load(path).faces, STRIP_FACES)
+    tri = GRID[np.asarray(STRIP_FACES)]
+    assert (np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])[:, 2] < 0).all()  # one orientation
+
+
+@pytest.mark.parametrize("fmt", ["ascii", "binary_little_endian"])
+def test_ply_faces_that_cannot_be_read_are_said(tmp_path, fmt):
+    path = tmp_path / "scan.ply"
+    _ply(path, fmt, GRID, "range_grid", [[i] for i in range(len(GRID))])
+    with pytest.raises(InputError, match="range_grid"):
+        load(path)
+
+
+# --- quads and polygons ----------------------------------------------------------------------------------------
+
+# a quad, a triangle, a pentagon, a triangle (the last in OBJ with relative indices)
+POLYGONS = [[0, 1, 2, 3], [1, 4, 5], [4, 6, 5, 2, 1], [7, 8, 9]]
+POLYGON_FACES = [[0, 1, 2], [0, 2, 3], [1, 4, 5], [4, 6, 5], [4, 5, 2], [4, 2, 1], [7, 8, 9]]
+POLYGON_OF = [0, 0, 1, 2, 2, 2, 3]
+SPOTS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0], [3, 0.5, 0],
+                  [0, 0, 1], [1, 0, 1], [0, 1, 1], [5, 5, 5]], float)
+
+
+def _write_polygons(path):
+    ext = path.suffix
+    if ext == ".obj":  # texture coordinates, two materials, a comment, relative indices
+        text = "mtllib m.mtl\n" + "".join(f"v {x:g} {y:g} {z:g}\n" for x, y, z in SPOTS) + "vt 0 0\nvt 1 0\nvt 1 1\n"
+        text += "usemtl a\nf 1/1 2/2 3/3 4/1\nusemtl b\nf 2//1 5//1 6//1 # a comment\nusemtl a\nf 5 7 6 3 2\n"
+        text += "f -4/1/1 -3/2/1 -2/3/1\n"
+        path.write_text(text)
+        (path.parent / "m.mtl").write_text("newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 1 0\n")
+    elif ext == ".off":
+        text = f"OFF\n# polygons\n{len(SPOTS)} {len(POLYGONS)} 0\n"
+        text += "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in SPOTS)
+        text += "".join(f"{len(p)} " + " ".join(map(str, p)) + " 255 0 0\n" for p in POLYGONS)
+        path.write_text(text)
+    else:
+        _ply(path, path.stem, SPOTS, "face", POLYGONS)
+
+
+@pytest.mark.parametrize("name", ["p.obj", "p.off", "ascii.ply", "binary_little_endian.ply"])
+def test_polygons_are_triangulated_in_file_order(tmp_path, name):
+    path = tmp_path / name
+    _write_polygons(path)
+    s = load(path)
+    np.testing.assert_array_equal(s.points, SPOTS)  # one vertex per v line, materials or not
+    np.testing.assert_array_equal(s.faces, POLYGON_FACES)
+    np.testing.assert_array_equal(s.polygon_of, POLYGON_OF)
+
+
+def test_a_triangle_file_has_no_polygons(tmp_path):
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    for ext in ("obj", "off", "ply"):
+        ball.export(tmp_path / f"ball.{ext}")
+        s = load(tmp_path / f"ball.{ext}")
+        assert s.polygon_of is None
+        np.testing.assert_array_equal(s.faces, ball.faces)
+
+
+def test_shape_polygon_of_is_checked():
+    p = np.random.default_rng(0).random((12, 3))
+    f = np.array([[0, 1, 2], [0, 2, 3], [4, 5, 6]])
+    assert Shape(p, f).polygon_of is None  # as before: points and faces
+    assert Shape(p, f, polygon_of=[0, 0, 1]).polygon_of.dtype == np.int64
+    with pytest.raises(InputError, match="polygon_of"):
+        Shape(p, f, polygon_of=[0, 1])
+    with pytest.raises(InputError, match="polygon_of"):
+        Shape(p, f, polygon_of=[0, 2, 2])  # polygon 1 has no triangle
