@@ -9,6 +9,8 @@ import pytest
 import trimesh
 
 from modalparts import InputError, Shape, load
+from modalparts.cli import main
+from modalparts.export.seg import polygon_labels
 
 # --- PLY triangle strips ---------------------------------------------------------------------------------------
 
@@ -115,3 +117,41 @@ def test_shape_polygon_of_is_checked():
         Shape(p, f, polygon_of=[0, 1])
     with pytest.raises(InputError, match="polygon_of"):
         Shape(p, f, polygon_of=[0, 2, 2])  # polygon 1 has no triangle
+
+
+def test_polygon_labels_take_the_majority():
+    # polygon 0: a tie, its first triangle's label; polygon 2: two of three triangles
+    assert polygon_labels(np.array([3, 1, 1, 2, 5, 2, 7]), np.array([0, 0, 1, 2, 2, 2, 3])).tolist() == [3, 1, 2, 7]
+    assert polygon_labels(np.array([4, 5]), None).tolist() == [4, 5]
+
+
+def _quad_tube(path, around=16, along=30):
+    """A tube of quads with texture coordinates and two materials, as modelling tools export it."""
+    t = np.linspace(0, 2 * np.pi, around, endpoint=False)
+    z = np.linspace(0.0, 6.0, along)
+    v = np.array([[np.cos(a), np.sin(a), h] for h in z for a in t])
+    quads = [[r * around + c, r * around + (c + 1) % around, (r + 1) * around + (c + 1) % around,
+              (r + 1) * around + c] for r in range(along - 1) for c in range(around)]
+    lines = ["mtllib m.mtl"] + [f"v {x:.6f} {y:.6f} {h:.6f}" for x, y, h in v]
+    lines += [f"vt {c / around:.4f} {r / along:.4f}" for r in range(along) for c in range(around)]
+    for k, q in enumerate(quads):
+        if k % (around * 10) == 0:
+            lines.append(f"usemtl {'ab'[k // (around * 10) % 2]}")
+        lines.append("f " + " ".join(f"{i + 1}/{i + 1}" for i in q))
+    path.write_text("\n".join(lines) + "\n")
+    (path.parent / "m.mtl").write_text("newmtl a\nKd 1 0 0\nnewmtl b\nKd 0 1 0\n")
+    return v, np.array(quads)
+
+
+def test_faces_seg_has_one_line_per_polygon(tmp_path):
+    v, quads = _quad_tube(tmp_path / "tube.obj")
+    out = tmp_path / "out"
+    assert main(["-q", "decompose", str(tmp_path / "tube.obj"), "-o", str(out), "--parts", "2", "--modes", "20",
+                 "--no-preview", "--no-rig"]) == 0
+    labels = np.loadtxt(out / "labels.txt", dtype=int)
+    seg = np.loadtxt(out / "faces.seg", dtype=int)
+    assert labels.shape == (len(v),)  # one per v line, texture coordinates and materials or not
+    assert seg.shape == (len(quads),)  # one per f line
+    assert len(np.unique(labels)) == 2
+    # each quad takes a label that its corners have
+    assert (labels[quads] == seg[:, None]).any(axis=1).all()

@@ -137,6 +137,7 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     """Write every output into `outdir`, atomically: all files go to a
     temporary folder first and are moved in at the end, summary.json last."""
     from .export import part_colors, write_labels, write_ply, write_seg, write_summary
+    from .export.seg import polygon_labels
     from .export.state import save_state
     from .render import preview as render_preview
 
@@ -145,8 +146,8 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     with _staged(outdir) as (tmp, names):
         write_labels(tmp / "labels.txt", dec.labels)
         names.append("labels.txt")
-        if dec.face_labels is not None:
-            write_seg(tmp / "faces.seg", dec.face_labels)
+        if dec.face_labels is not None:  # one label per face of the file, a quad's two triangles one
+            write_seg(tmp / "faces.seg", polygon_labels(dec.face_labels, dec.shape.polygon_of))
             names.append("faces.seg")
         write_ply(tmp / "parts.ply", dec.shape.points, dec.shape.faces, part_colors(dec.n_parts)[dec.labels])
         names.append("parts.ply")
@@ -191,6 +192,7 @@ def _run_refine(args) -> int:
     import numpy as np
 
     from .export import part_colors, write_labels, write_ply, write_seg
+    from .export.seg import polygon_labels
     from .export.state import load_state, write_state
     from .pipeline import face_labels_from_vertices, refine_saved_part
     from .render import parts_preview
@@ -211,8 +213,9 @@ def _run_refine(args) -> int:
     with _staged(outdir) as (tmp, names):
         write_labels(tmp / "labels.txt", labels)
         names.append("labels.txt")
-        if faces is not None:
-            write_seg(tmp / "faces.seg", face_labels_from_vertices(faces, labels))
+        if faces is not None:  # per face of the file when the state knows the polygons
+            write_seg(tmp / "faces.seg", polygon_labels(face_labels_from_vertices(faces, labels),
+                                                        state.get("polygon_of")))
             names.append("faces.seg")
         write_ply(tmp / "parts.ply", state["input_points"], faces, part_colors(n_parts)[labels])
         write_state(tmp / "modes.npz", {**state, "point_labels": point_labels})

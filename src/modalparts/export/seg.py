@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["write_labels", "write_seg", "read_seg"]
+__all__ = ["write_labels", "write_seg", "read_seg", "polygon_labels"]
 
 
 def write_labels(path, labels: np.ndarray) -> None:
@@ -13,6 +13,23 @@ def write_labels(path, labels: np.ndarray) -> None:
 
 
 write_seg = write_labels  # the Princeton .seg format is one face label per line
+
+
+def polygon_labels(face_labels: np.ndarray, polygon_of: np.ndarray | None) -> np.ndarray:
+    """One label per face of the input file from the labels of the triangles
+    (`polygon_of`: each triangle's polygon, see :attr:`modalparts.Shape.polygon_of`):
+    the label most of a polygon's triangles have, ties to its first triangle's.
+    `face_labels` as they are when `polygon_of` is None (each triangle a face)."""
+    labels = np.asarray(face_labels, dtype=np.int64)
+    if polygon_of is None:
+        return labels
+    poly = np.asarray(polygon_of, dtype=np.int64)
+    _, pair, votes = np.unique(poly * (int(labels.max()) + 1) + labels, return_inverse=True, return_counts=True)
+    order = np.lexsort((np.arange(len(poly)), -votes[pair.ravel()], poly))  # per polygon: most votes, then first
+    best = order[np.concatenate([[True], poly[order][1:] != poly[order][:-1]])]
+    out = np.empty(int(poly.max()) + 1, np.int64)
+    out[poly[best]] = labels[best]
+    return out
 
 
 def read_seg(path) -> np.ndarray:
