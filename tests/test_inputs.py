@@ -2,15 +2,154 @@
 PLY triangle strips, quad and polygon meshes, a glTF without its buffer. Each
 test writes its files itself."""
 
+import json
+import logging
 import struct
+import sys
 
 import numpy as np
+import pygltflib
 import pytest
 import trimesh
 
 from modalparts import InputError, Shape, load
 from modalparts.cli import main
 from modalparts.export.seg import polygon_labels
+
+# --- glTF helpers --------------------------------------------------------------------------------------------
+
+
+def _gltf(arrays):
+    """A pygltflib GLTF2 with one buffer holding `arrays` (name -> (array, target)), an accessor each."""
+    g = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0"), buffers=[pygltflib.Buffer()])
+    blob, index = b"", {}
+    types = {1: "SCALAR", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
+    codes = {np.dtype(np.float32): pygltflib.FLOAT, np.dtype(np.uint32): pygltflib.UNSIGNED_INT,
+             np.dtype(np.uint16): pygltflib.UNSIGNED_SHORT}
+    for name, (a, target) in arrays.items():
+        a = np.ascontiguousarray(a)
+        width = 1 if a.ndim == 1 else a.shape[1]
+        g.bufferViews.append(pygltflib.BufferView(buffer=0, byteOffset=len(blob), byteLength=a.nbytes, target=target))
+        acc = pygltflib.Accessor(bufferView=len(g.bufferViews) - 1, componentType=codes[a.dtype], count=len(a),
+                                 type=types[width])
+        if name.startswith("pos"):
+            acc.min, acc.max = a.min(axis=0).tolist(), a.max(axis=0).tolist()
+        g.accessors.append(acc)
+        index[name] = len(g.accessors) - 1
+        blob += a.tobytes() + b"\0" * (-a.nbytes % 4)
+    g.buffers[0].byteLength = len(blob)
+    return g, blob, index
+
+
+def _mesh(index, pos, tri, **more):
+    attrs = pygltflib.Attributes(POSITION=index[pos], **{k: index[v] for k, v in more.items()})
+    return pygltflib.Mesh(primitives=[pygltflib.Primitive(attributes=attrs, indices=index[tri])])
+
+
+def _skinned_scene():
+    """An unskinned box under a node moved by +10 in x, and a skinned sphere whose node sits under an armature
+    node of scale 0.0254 (as Blender writes an inch-scaled armature), with its joint under the armature too."""
+    box = trimesh.creation.box()
+    ball = trimesh.creation.icosphere(subdivisions=2)
+    n = len(ball.vertices)
+    V, T = pygltflib.ARRAY_BUFFER, pygltflib.ELEMENT_ARRAY_BUFFER
+    g, blob, ix = _gltf({
+        "pos_box": (box.vertices.astype(np.float32), V), "tri_box": (box.faces.astype(np.uint32).ravel(), T),
+        "pos_ball": (ball.vertices.astype(np.float32), V), "tri_ball": (ball.faces.astype(np.uint32).ravel(), T),
+        "joints": (np.zeros((n, 4), np.uint16), V), "weights": (np.tile(np.float32([1, 0, 0, 0]), (n, 1)), V),
+        # the inverse bind matrix of the one joint: the inverse of its world transform, the armature's scale
+        "ibm": (np.diag([1 / 0.0254] * 3 + [1.0]).astype(np.float32).reshape(1, 16), None),
+    })
+    g.meshes = [_mesh(ix, "pos_box", "tri_box"), _mesh(ix, "pos_ball", "tri_ball", JOINTS_0="joints",
+                                                       WEIGHTS_0="weights")]
+    g.nodes = [
+        pygltflib.Node(name="plain", mesh=0, translation=[10.0, 0.0, 0.0]),
+        pygltflib.Node(name="armature", scale=[0.0254] * 3, children=[2, 3]),
+        pygltflib.Node(name="body", mesh=1, skin=0),
+        pygltflib.Node(name="bone"),
+    ]
+    g.skins = [pygltflib.Skin(joints=[3], inverseBindMatrices=ix["ibm"])]
+    g.scenes, g.scene = [pygltflib.Scene(nodes=[0, 1])], 0
+    return g, blob, box, ball
+
+
+@pytest.mark.parametrize("ext", ["glb", "gltf"])
+def test_a_skinned_mesh_is_not_moved_by_its_nodes(tmp_path, ext):
+    g, blob, box, ball = _skinned_scene()
+    path = tmp_path / f"scene.{ext}"
+    if ext == "glb":
+        g.set_binary_blob(blob)
+        g.save_binary(str(path))
+    else:
+        (tmp_path / "scene data.bin").write_bytes(blob)
+        g.buffers[0].uri = "scene%20data.bin"  # a URI: the space escaped
+        g.save_json(str(path))
+    s = load(path)
+    assert len(s.points) == len(box.vertices) + len(ball.vertices)
+    far = s.points[:, 0] > 5.0
+    # the box keeps its node's translation; the skinned sphere is where its vertices are, radius 1, not 0.0254
+    np.testing.assert_allclose(np.sort(s.points[far], axis=0), np.sort(box.vertices + [10.0, 0.0, 0.0], axis=0),
+                               atol=1e-6)
+    np.testing.assert_allclose(np.sort(s.points[~far], axis=0), np.sort(ball.vertices, axis=0), atol=1e-6)
+    assert len(s.faces) == len(box.faces) + len(ball.faces)
+
+
+# --- Draco -----------------------------------------------------------------------------------------------------
+
+
+def _draco_glb(path):
+    """A glb whose one primitive is Draco-compressed (the JSON as an encoder writes it; the compressed bytes are
+    not real Draco, which the check before decoding never reads)."""
+    g = pygltflib.GLTF2(asset=pygltflib.Asset(version="2.0"), buffers=[pygltflib.Buffer(byteLength=16)],
+                        bufferViews=[pygltflib.BufferView(buffer=0, byteOffset=0, byteLength=16)])
+    g.accessors = [pygltflib.Accessor(componentType=pygltflib.FLOAT, count=42, type="VEC3", min=[-1] * 3,
+                                      max=[1] * 3),
+                   pygltflib.Accessor(componentType=pygltflib.UNSIGNED_SHORT, count=240, type="SCALAR")]
+    draco = {"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}}
+    g.meshes = [pygltflib.Mesh(primitives=[pygltflib.Primitive(attributes=pygltflib.Attributes(POSITION=0),
+                                                               indices=1, extensions=draco)] * 30)]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
+    g.extensionsUsed = g.extensionsRequired = ["KHR_draco_mesh_compression"]
+    g.set_binary_blob(b"\0" * 16)
+    g.save_binary(str(path))
+
+
+def test_draco_without_dracopy_is_one_line(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "squeezed.glb"
+    _draco_glb(path)
+    monkeypatch.setitem(sys.modules, "DracoPy", None)  # `import DracoPy` raises ImportError
+    with pytest.raises(InputError) as err:
+        load(path)
+    message = str(err.value)
+    assert "Draco" in message and "pip install DracoPy" in message and "\n" not in message
+    assert main(["-q", "decompose", str(path), "-o", str(tmp_path / "out")]) == 2
+    out = capsys.readouterr().err
+    assert "failed to process extension" not in out and "Traceback" not in out
+    assert len(out.strip().splitlines()) == 1 and "pip install DracoPy" in out
+
+
+def test_draco_glb_is_decoded(tmp_path):
+    pytest.importorskip("DracoPy")
+    ball = trimesh.creation.icosphere(subdivisions=3)
+    path = tmp_path / "ball.glb"
+    ball.export(path, extension_draco=True)
+    assert "KHR_draco_mesh_compression" in json.dumps(pygltflib.GLTF2.load(str(path)).extensionsRequired)
+    s = load(path)
+    assert len(s.points) == len(ball.vertices) and len(s.faces) == len(ball.faces)
+    # Draco quantizes the positions (14 bits over the box here)
+    np.testing.assert_allclose(np.sort(s.points, axis=0), np.sort(ball.vertices, axis=0), atol=2e-3)
+
+
+def test_repeated_trimesh_warnings_come_once(caplog):
+    from modalparts.shape import _each_message_once
+
+    logger = logging.getLogger("trimesh")
+    with caplog.at_level(logging.WARNING, logger="trimesh"), _each_message_once(logger):
+        for _ in range(30):
+            logger.warning("failed to process extension KHR_x: no module")
+        logger.warning("another")
+    assert [r.getMessage() for r in caplog.records] == ["failed to process extension KHR_x: no module", "another"]
+
 
 # --- PLY triangle strips ---------------------------------------------------------------------------------------
 
@@ -155,3 +294,20 @@ def test_faces_seg_has_one_line_per_polygon(tmp_path):
     assert len(np.unique(labels)) == 2
     # each quad takes a label that its corners have
     assert (labels[quads] == seg[:, None]).any(axis=1).all()
+
+
+# --- a glTF without its buffer ---------------------------------------------------------------------------------
+
+
+def test_gltf_without_its_bin_names_the_file(tmp_path):
+    ball = trimesh.creation.icosphere(subdivisions=0)
+    g, blob, ix = _gltf({"pos": (ball.vertices.astype(np.float32), pygltflib.ARRAY_BUFFER),
+                         "tri": (ball.faces.astype(np.uint32).ravel(), pygltflib.ELEMENT_ARRAY_BUFFER)})
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
+    g.buffers[0].uri = "x.bin"
+    g.save_json(str(tmp_path / "nobin.gltf"))
+    with pytest.raises(InputError, match=r"cannot read nobin\.gltf: its buffer file 'x\.bin' is missing"):
+        load(tmp_path / "nobin.gltf")
+    (tmp_path / "x.bin").write_bytes(blob)
+    assert len(load(tmp_path / "nobin.gltf").points) == len(ball.vertices)

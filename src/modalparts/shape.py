@@ -8,10 +8,15 @@ back to every input vertex, so every output stays indexed like the input.
 
 from __future__ import annotations
 
+import io
+import json
 import logging
 import re
+import struct
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 import scipy.sparse as sp
@@ -152,9 +157,11 @@ def load(path) -> Shape:
     """Read a mesh or a point cloud from disk.
 
     Meshes: OBJ, OFF, PLY (``face`` polygons and ``tristrips``), STL,
-    glTF/GLB. OBJ, OFF and PLY are read here so the vertices stay in file
-    order and each polygon's triangles are known (:attr:`Shape.polygon_of`);
-    STL and glTF through trimesh. Point clouds: PLY without faces, XYZ / PTS / TXT text (the first
+    glTF/GLB (the default scene, node transforms applied; skinned meshes as
+    their vertices hold them, Draco-compressed ones with DracoPy). OBJ, OFF
+    and PLY are read here so the vertices stay in file order and each polygon's
+    triangles are known (:attr:`Shape.polygon_of`); STL and glTF through
+    trimesh. Point clouds: PLY without faces, XYZ / PTS / TXT text (the first
     three columns of each row), NPY ``(N, 3)``.
 
     Parameters
@@ -508,10 +515,17 @@ def _load_ply(path: Path):
 _READERS = {".obj": _load_obj, ".off": _load_off, ".ply": _load_ply}
 
 
+_DRACO = "KHR_draco_mesh_compression"
+
+
 def _load_trimesh(path: Path, suffix: str):
     import trimesh
 
-    obj = trimesh.load(path, process=False, maintain_order=True)
+    source, kwargs, draco = path, {}, False
+    if suffix in (".gltf", ".glb"):
+        source, kwargs, draco = _gltf_source(path, suffix)
+    with _each_message_once(logging.getLogger("trimesh")):
+        obj = trimesh.load(source, process=False, maintain_order=True, **kwargs)
     if isinstance(obj, trimesh.Scene):
         geoms = [g for g in obj.dump() if hasattr(g, "vertices")]
         if not geoms:
@@ -524,7 +538,139 @@ def _load_trimesh(path: Path, suffix: str):
         faces = None
     if len(vertices) == 0:
         raise InputError(f"{path.name} holds no vertices")
+    if draco and not np.ptp(vertices, axis=0).any():  # trimesh leaves undecoded accessors zero
+        raise InputError(f"cannot read {path.name}: its Draco-compressed meshes were not decoded "
+                         f"(trimesh {trimesh.__version__}; pip install 'modalparts[draco]')")
     return vertices, faces
+
+
+@contextmanager
+def _each_message_once(logger: logging.Logger):
+    """Let `logger` pass each distinct message once (trimesh repeats a warning
+    for every primitive of a glTF, by the dozen)."""
+    seen = set()
+
+    def once(record):
+        key = (record.levelno, record.getMessage())
+        if key in seen:
+            return False
+        seen.add(key)
+        return True
+
+    logger.addFilter(once)
+    try:
+        yield
+    finally:
+        logger.removeFilter(once)
+
+
+def _gltf_source(path: Path, suffix: str):
+    """What trimesh is to read of a glTF file, after checks of its JSON: the
+    file itself, or, when it holds skinned meshes, a copy whose JSON places
+    them as glTF does, and whether it needs Draco.
+
+    glTF ignores the transform of a skinned mesh's node and of its parents
+    (the joints place the mesh; at rest it is where its vertices are), so
+    each skinned mesh moves to a root node of its own without a transform;
+    trimesh would apply the node's (an armature's 0.0254 made a character 40
+    times too small beside the scene's other meshes)."""
+    data = path.read_bytes()
+    header, rest = _gltf_json(data, suffix, path.name)
+    for buffer in header.get("buffers", []):
+        uri = buffer.get("uri")
+        if uri and not uri.startswith("data:") and _beside(path, uri) is None:
+            raise InputError(f"cannot read {path.name}: its buffer file {uri!r} is missing")
+    draco = _needs_draco(header)
+    if draco:
+        try:
+            import DracoPy  # noqa: F401
+        except ImportError:
+            raise InputError(f"{path.name} is Draco-compressed ({_DRACO}): reading it needs DracoPy "
+                             "(pip install DracoPy)") from None
+    if not _unskin(header):
+        return path, {"resolver": _gltf_resolver(path)}, draco
+    text = json.dumps(header).encode()
+    if suffix == ".glb":
+        text += b" " * (-len(text) % 4)  # chunks are 4-byte aligned
+        chunk = struct.pack("<I4s", len(text), b"JSON") + text
+        data = struct.pack("<4sII", b"glTF", 2, 12 + len(chunk) + len(rest)) + chunk + rest
+    else:
+        data = text
+    return io.BytesIO(data), {"file_type": suffix[1:], "resolver": _gltf_resolver(path)}, draco
+
+
+def _beside(path: Path, uri: str) -> Path | None:
+    """The file a glTF's relative `uri` names beside it (as written, or percent-decoded as
+    URIs are: 'my%20mesh.bin'), or None."""
+    for name in (uri, unquote(uri)):
+        if (path.parent / name).is_file():
+            return path.parent / name
+    return None
+
+
+def _gltf_resolver(path: Path):
+    """trimesh's resolver of the files beside a glTF, reading percent-encoded URIs too."""
+    import trimesh
+
+    class Resolver(trimesh.resolvers.FilePathResolver):
+        def get(self, name):
+            found = _beside(path, name)
+            return super().get(name if found is None else str(found.relative_to(path.parent)))
+
+    return Resolver(path)
+
+
+def _gltf_json(data: bytes, suffix: str, name: str):
+    """The JSON of a .gltf or .glb, and for a .glb the bytes after its JSON chunk."""
+    if suffix == ".gltf":
+        return json.loads(data.decode("utf-8-sig")), b""
+    if len(data) < 20 or data[:4] != b"glTF":
+        raise InputError(f"cannot read {name}: not a binary glTF (no 'glTF' header)")
+    size, kind = struct.unpack_from("<I4s", data, 12)
+    if kind != b"JSON" or 20 + size > len(data):
+        raise InputError(f"cannot read {name}: its first chunk is not the glTF JSON")
+    return json.loads(data[20:20 + size].decode("utf-8")), data[20 + size:]
+
+
+def _needs_draco(header: dict) -> bool:
+    """Whether a glTF's meshes can only be read by decoding Draco: the extension
+    is required, or a compressed primitive has no uncompressed positions."""
+    if _DRACO in header.get("extensionsRequired", []):
+        return True
+    if _DRACO not in header.get("extensionsUsed", []):
+        return False
+    accessors = header.get("accessors", [])
+    for mesh in header.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            at = prim.get("attributes", {}).get("POSITION")
+            if _DRACO in prim.get("extensions", {}) and not (
+                isinstance(at, int) and 0 <= at < len(accessors) and "bufferView" in accessors[at]
+            ):
+                return True
+    return False
+
+
+def _unskin(header: dict) -> bool:
+    """Move each skinned mesh of the default scene to a new root node without a
+    transform (see :func:`_gltf_source`); whether any moved."""
+    nodes = header.get("nodes", [])
+    if not any("skin" in n and "mesh" in n for n in nodes) or not header.get("scenes"):
+        return False
+    scene = header["scenes"][header.get("scene", 0)]
+    roots = scene.setdefault("nodes", [])
+    seen, todo = set(), list(roots)
+    while todo:  # the nodes of the scene
+        i = todo.pop()
+        if i not in seen:
+            seen.add(i)
+            todo += nodes[i].get("children", [])
+    moved = [i for i in sorted(seen) if "skin" in nodes[i] and "mesh" in nodes[i]]
+    for i in moved:
+        node = nodes[i]
+        nodes.append({"name": node.get("name", str(i)), "mesh": node.pop("mesh")})
+        node.pop("skin")
+        roots.append(len(nodes) - 1)
+    return bool(moved)
 
 
 def mesh_edges(faces: np.ndarray, *, return_counts: bool = False):
