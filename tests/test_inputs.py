@@ -294,6 +294,9 @@ def test_faces_seg_has_one_line_per_polygon(tmp_path):
     assert len(np.unique(labels)) == 2
     # each quad takes a label that its corners have
     assert (labels[quads] == seg[:, None]).any(axis=1).all()
+    # and so after a refine (modes.npz keeps the polygons)
+    assert main(["-q", "refine", str(out), "--part", "0", "--parts", "2", "--no-preview"]) == 0
+    assert np.loadtxt(out / "faces.seg", dtype=int).shape == (len(quads),)
 
 
 # --- a glTF without its buffer ---------------------------------------------------------------------------------

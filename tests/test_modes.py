@@ -163,3 +163,27 @@ def test_most_of_the_modes_asked_for():
     m = compute_modes(H, 5000, points=p)
     assert m.backend == "dense" and m.n_modes >= H.shape[0] - 12
     assert (np.diff(m.values) >= 0).all() and (m.residuals <= 1e-8 * m.norm).all()
+
+
+def test_subsampled_modes_lie_in_the_span_of_the_full_resolution_ones():
+    """What the stages need of the fast path (a subsample, docs/DESIGN.md): the
+    fields, not the eigenvalues, whose scale follows the sampling density. The 10
+    lowest modes of a subsample of a quarter of the vertices lie within the span of
+    the 20 lowest full-resolution modes (averaged over each analysis point's
+    vertices); measured 0.987-0.997 for a fifth to three quarters of them."""
+    from modalparts import Shape
+    from modalparts.shape import prepare
+
+    p, f, _ = capsule_chain(3)
+    full = compute_modes(arap_hessian(p, neighborhood(p, f)), 20, points=p)
+    prep = prepare(Shape(p, f), max_points=len(p) // 4)
+    q, vm = prep.points, prep.vertex_map
+    assert prep.subsampled and len(q) < len(p) // 3
+    sub = compute_modes(arap_hessian(q, neighborhood(q, prep.faces)), 10, points=q)
+    count = np.bincount(vm, minlength=len(q))
+    F = full.vectors.reshape(len(p), 3, -1)
+    cells = np.stack([np.stack([np.bincount(vm, weights=F[:, c, k], minlength=len(q)) / count for c in range(3)], 1)
+                      for k in range(F.shape[2])], axis=-1).reshape(3 * len(q), -1)
+    basis, _ = np.linalg.qr(cells)
+    cosines = np.linalg.svd(basis.T @ sub.vectors, compute_uv=False)
+    assert cosines.min() >= 0.98

@@ -163,10 +163,11 @@ def test_tiny_pieces_are_labelled_by_their_nearest_point():
     assert any("small pieces" in n for n in dec.prepared.notes)
 
 
-@pytest.mark.parametrize("count, within", [("knee", 0.99), ("support", 0.95)])
+@pytest.mark.parametrize("count, within", [("knee", 0.99), ("support", 0.94)])
 def test_stiffness_moves_the_cut_to_the_softened_band(count, within):
     # a straight tube without necks: no joint of its own. The merge keeps the over-segmentation's
     # boundary nearest the band, which Sec. 6.2 placed among 14 parts, not 2: a little off it
+    # (with 70 modes 0.947 at one band, 1.0 with 100: docs/DESIGN.md, "70 modes")
     p, f, _ = capsule_chain(2, bend=0.0, neck=1.0)
     plain = decompose(Shape(p, f), n_parts=2, count=count)
     without = []

@@ -61,7 +61,7 @@ def _add_decompose_options(p):
                         "(the default), 'knee' is the paper's (Fig. 4, Sec. 6.3)")
     p.add_argument("--max-parts", type=_positive_int, default=20, metavar="K",
                    help="largest count of the knee (default 20)")
-    p.add_argument("--modes", type=_positive_int, default=100, metavar="N", help="eigenmodes used (default 100)")
+    p.add_argument("--modes", type=_positive_int, default=70, metavar="N", help="eigenmodes used (default 70)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument("--neighborhood", choices=KINDS, default="auto", help="neighbourhood kind (default auto)")
     p.add_argument("--radius", type=_positive_float, help="ball radius for --neighborhood radius")

@@ -1,7 +1,7 @@
 """decompose(): the one place that chains the stages of the paper.
 
 Deviation from the paper, measured: the initial clustering (Sec. 5.2) is
-driven by the lowest ``cluster_modes=20`` of the ``n_modes=100`` modes. The
+driven by the lowest ``cluster_modes=20`` of the ``n_modes`` modes. The
 local error ``l_ij(U)`` summed over all 100 modes with the Eq. 10 weights is
 dominated by the many higher modes, which no piecewise rigid motion fits:
 inside a part the smallest error is then 60% of the largest (capsule chain,
@@ -119,7 +119,7 @@ def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarr
     else:
         from scipy.spatial import cKDTree
 
-        d, nn = cKDTree(analysis_points).query(input_points, k=4)
+        d, nn = cKDTree(analysis_points).query(input_points, k=4, workers=-1)
         own = weights[vertex_map]
         w = 1.0 / np.maximum(d, 1e-12 * (np.ptp(input_points, axis=0).max() or 1.0))
         dom = np.argmax(weights[nn], axis=2)
@@ -179,7 +179,7 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
 def decompose(
     shape,
     *,
-    n_modes: int = 100,
+    n_modes: int = 70,
     n_parts: int | None = None,
     initial_parts: int | None = None,
     max_parts: int = 20,
@@ -202,8 +202,9 @@ def decompose(
     Parameters
     ----------
     shape : Shape, path or (N, 3) array
-    n_modes : int, default=100
-        Non-trivial modes used (``N_t``).
+    n_modes : int, default=70
+        Non-trivial modes used (``N_t``; the paper's ~100 part the same on
+        psb-wide at 1.7 times the eigensolve, docs/DESIGN.md).
     n_parts : int or None, default=None
         Part count of the result; ``None`` finds it (see `count`), for each
         separate piece of a mesh as if it were alone (:func:`_by_piece`). Given, the
@@ -448,7 +449,7 @@ def _stitch(shape, groups: list, subs: list, t_start: float) -> Decomposition:
     if missing.any():
         from scipy.spatial import cKDTree
 
-        vertex_map[missing] = cKDTree(points).query(shape.points[missing])[1]
+        vertex_map[missing] = cKDTree(points).query(shape.points[missing], workers=-1)[1]
     notes = [f"{len(subs)} separate pieces, each analysed as if alone"]
     notes += [f"piece {k + 1}: {note}" for k, d in enumerate(subs) for note in d.prepared.notes]
     if missing.any():

@@ -35,6 +35,7 @@ def save_state(path, dec) -> None:
         {
             "input_points": dec.shape.points,
             "input_faces": dec.shape.faces,
+            "polygon_of": dec.shape.polygon_of,
             "points": dec.prepared.points,
             "vertex_map": dec.prepared.vertex_map,
             "W": dec.weights,
@@ -59,6 +60,7 @@ def write_state(path, state: dict) -> None:
         path,
         input_points=state["input_points"],
         input_faces=np.zeros((0, 3), np.int64) if f is None else f,
+        polygon_of=np.zeros(0, np.int64) if state.get("polygon_of") is None else state["polygon_of"],
         points=state["points"],
         vertex_map=state["vertex_map"],
         w_data=W.data,
@@ -91,8 +93,9 @@ def load_state(path) -> dict:
     s.setdefault("piece_points", np.array([0, n], np.int64))
     s["subsampled"] = bool(s.get("subsampled", False))
     s["creases"] = bool(s.get("creases", False))  # older files: no crease snapping on refine
-    for key in ("input_faces", "faces"):
+    for key in ("input_faces", "faces", "polygon_of"):
         if key in s and len(s[key]) == 0:
             s[key] = None
     s.setdefault("faces", None)
+    s.setdefault("polygon_of", None)  # files written before polygons were kept
     return s
