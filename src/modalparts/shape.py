@@ -752,7 +752,13 @@ def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
     if scale <= 0:
         raise InputError("degenerate geometry: all points coincide")
     keys = np.round((points - points.min(0)) / (scale * 1e-9)).astype(np.int64)
-    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    # one 64-bit hash per row makes a 1-D unique (a 1M-point cloud: 0.3 s, rows 1.4 s); rows of one
+    # hash must be one point, else (never seen) the exact unique over rows decides
+    h = keys @ np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9], dtype=np.uint64).view(np.int64)
+    _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    if not (keys == keys[first[inverse]]).all():
+        _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     order = np.argsort(first)
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
@@ -844,7 +850,7 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
         # part). Measured: the PSB, horse and rig models' vertices reach at most 4.0 times. A cloud
         # whose spacing varies more than tenfold would see its sparse region as stray: when more
         # than `min_component` of the points (and 10) look stray, none is taken for one.
-        d8 = cKDTree(upoints).query(upoints, k=min(9, len(upoints)))[0][:, -1]
+        d8 = cKDTree(upoints).query(upoints, k=min(9, len(upoints)), workers=-1)[0][:, -1]
         stray = d8 > 10.0 * np.median(d8)
         if stray.sum() > max(min_component * len(upoints), MIN_POINTS):
             notes.append(f"{int(stray.sum())} points far from the others, too many to be stray: all analysed")
@@ -908,7 +914,7 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
     # vertices not analysed take their nearest analysed point
     missing = new_of_merged < 0
     if missing.any():
-        _, nearest = cKDTree(apoints).query(upoints[missing])
+        _, nearest = cKDTree(apoints).query(upoints[missing], workers=-1)
         new_of_merged[missing] = nearest
     vertex_map = new_of_merged[merged_of_input]
     return Prepared(apoints, afaces, vertex_map, subsampled, notes, boundary)
