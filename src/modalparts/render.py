@@ -11,13 +11,14 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.figure  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
 from .export.ply import part_colors  # noqa: E402
 
-__all__ = ["view_frame", "draw_shape", "preview", "parts_preview"]
+__all__ = ["view_frame", "draw_shape", "preview", "parts_preview", "adjacent_parts"]
 
 MAX_DRAWN_FACES = 60000
 #: an input with more faces, or a cloud with more points, is drawn in the preview from its analysis
@@ -57,7 +58,8 @@ def draw_shape(ax, points, faces, colors, frame, *, title=None, point_size=None)
         ax.add_collection(pc, autolim=False)  # the limits are set below: no extents of every triangle
     else:
         order = np.argsort(P[:, 2])
-        s = point_size or max(0.3, min(8.0, 4000.0 / len(P)))
+        # marker areas that cover a panel's silhouette (4000 / n was faint)
+        s = point_size or max(0.5, min(12.0, 30000.0 / len(P)))
         ax.scatter(P[order, 0], P[order, 1], c=np.clip(colors[order], 0, 1), s=s, linewidths=0)
     pad = 0.03 * np.ptp(P[:, :2], axis=0).max()
     ax.set_xlim(P[:, 0].min() - pad, P[:, 0].max() + pad)
@@ -83,19 +85,13 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     # fixed margins: matplotlib's tight layout measures every title and tick first (a third of the time)
     gs = fig.add_gridspec(rows, 4, height_ratios=[1.25, 1, 1, 1][:rows], left=0.01, right=0.955, bottom=0.01,
                           top=0.97, wspace=0.18, hspace=0.16)
-    colors = part_colors(dec.n_parts)
+    colors = part_colors(dec.n_parts, adjacent_parts(dec.point_labels, dec.weights))
     if shape.faces is not None:
         big = len(shape.faces) > PREVIEW_FACES and prep.faces is not None
     else:
         big = len(shape.points) > PREVIEW_POINTS
-    back = frame * np.array([[-1.0], [1.0], [-1.0]])  # the other side: turned about screen-y
-    for col, (fr, side) in enumerate([(frame, "front"), (back, "back")]):
-        ax = fig.add_subplot(gs[0, col])
-        if big:
-            draw_shape(ax, prep.points, prep.faces, colors[dec.point_labels], fr)
-        else:
-            draw_shape(ax, shape.points, shape.faces, colors[dec.labels], fr)
-        ax.set_title(f"{shape.name}: {dec.n_parts} parts ({side})", fontsize=11)
+    pts, faces, lab = (prep.points, prep.faces, dec.point_labels) if big else (shape.points, shape.faces, dec.labels)
+    _both_sides(fig, [gs[0, 0], gs[0, 1]], pts, faces, lab, colors, frame, f"{shape.name}: {dec.n_parts} parts")
 
     ax = fig.add_subplot(gs[0, 2])
     rig = np.log10(np.maximum(dec.rigidity, 1e-300))
@@ -160,7 +156,8 @@ def _boundary_row(fig, gs, dec, frame):
     steps = ([merged] if dec.hierarchy else []) + \
         (["creases"] if "creases" in dec.timings else [])
     what = f"\nthen {' and '.join(steps)}" if steps else ""
-    draw_shape(ax, prep.points, prep.faces, c0[dec.point_labels], frame,
+    final = part_colors(dec.n_parts, adjacent_parts(dec.point_labels, dec.weights)) / 255.0  # as the top row
+    draw_shape(ax, prep.points, prep.faces, final[dec.point_labels], frame,
                title=f"after boundary optimization: {len(dec.boundary['groups'])} groups{what}")
 
 
@@ -171,7 +168,7 @@ def _rig_row(fig, spec, dec, frame, big):
 
     sub = spec.subgridspec(1, 3)
     shape = dec.shape
-    colors = part_colors(dec.n_parts) / 255.0
+    colors = part_colors(dec.n_parts, adjacent_parts(dec.point_labels, dec.weights)) / 255.0
     if big:  # as the top row: the analysis points stand in for a huge mesh
         pts, faces = dec.prepared.points, dec.prepared.faces
         w = dec.skin_weights[np.unique(dec.prepared.vertex_map, return_index=True)[1]]
@@ -186,20 +183,80 @@ def _rig_row(fig, spec, dec, frame, big):
     ax = fig.add_subplot(sub[0, 1])
     draw_shape(ax, pts, faces, np.clip(w @ colors, 0, 1), frame, title="association weights (Sec. 7.1), blended")
     ax = fig.add_subplot(sub[0, 2])
-    draw_shape(ax, pts, faces, _scalar_colors(w.max(axis=1), "viridis"), frame,
-               title="largest weight per vertex (dark = shared by parts)")
+    # a fixed range: with nearly every weight 1 the quantiles' range was empty and all dark
+    largest = matplotlib.colormaps["viridis"](np.clip((w.max(axis=1) - 0.5) / 0.5, 0, 1))[:, :3]
+    draw_shape(ax, pts, faces, largest, frame, title="largest weight per vertex (yellow 1, dark 0.5 or less: shared)")
 
 
 def parts_preview(points, faces, labels, path, *, title="") -> None:
     """A picture of a labelling alone, from both sides (used after `refine`)."""
     n = int(labels.max()) + 1
-    colors = part_colors(n)[labels]
-    frame = view_frame(points)
-    back = frame * np.array([[-1.0], [1.0], [-1.0]])
-    fig, axes = plt.subplots(1, 2, figsize=(14, 6), dpi=100)
-    for ax, fr, side in zip(axes, (frame, back), ("front", "back"), strict=True):
-        draw_shape(ax, points, faces if faces is not None and len(faces) <= MAX_DRAWN_FACES else None, colors, fr)
-        ax.set_title(f"{title}: {n} parts ({side})", fontsize=11)
-    fig.tight_layout()
+    adjacent = None
+    if faces is not None and len(faces):
+        e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+        adjacent = np.unique(np.sort(labels[e], axis=1), axis=0)
+    colors = part_colors(n, adjacent)
+    drawn = faces if faces is not None and len(faces) <= MAX_DRAWN_FACES else None
+    fig = plt.figure(figsize=(14, 6), dpi=100)
+    gs = fig.add_gridspec(1, 2, left=0.01, right=0.99, bottom=0.01, top=0.93, wspace=0.05)
+    _both_sides(fig, [gs[0, 0], gs[0, 1]], points, drawn, labels, colors, view_frame(points), f"{title}: {n} parts")
     fig.savefig(path)
     plt.close(fig)
+
+
+def adjacent_parts(labels: np.ndarray, graph) -> np.ndarray:
+    """The pairs of parts ``(P, 2)`` that a neighbourhood graph's edges join."""
+    import scipy.sparse as sp
+
+    g = sp.coo_matrix(graph)
+    a, b = labels[g.row], labels[g.col]
+    cross = (a != b) & (a >= 0) & (b >= 0)
+    return np.unique(np.sort(np.column_stack([a[cross], b[cross]]), axis=1), axis=0)
+
+
+def _both_sides(fig, specs, points, faces, labels, colors, frame, title) -> None:
+    """The parts from the front and from the back (turned about screen-y); the
+    title names the parts that neither view shows (a flat cap under a figure)."""
+    back = frame * np.array([[-1.0], [1.0], [-1.0]])
+    seen = set()
+    for fr in (frame, back):
+        seen |= set(_visible_labels(points, faces, labels, fr).tolist())
+    hidden = sorted(set(range(len(colors))) - seen)
+    note = ""
+    if hidden:
+        note = f"; part{'s' if len(hidden) > 1 else ''} {', '.join(map(str, hidden))} not in view"
+    for spec, fr, side in zip(specs, (frame, back), ("front", "back"), strict=True):
+        ax = fig.add_subplot(spec)
+        draw_shape(ax, points, faces, colors[labels], fr)
+        ax.set_title(f"{title} ({side}{note})", fontsize=11)
+
+
+def _visible_labels(points, faces, labels, frame, *, pixels: int = 200) -> np.ndarray:
+    """The labels drawn on top somewhere in a view along `frame`'s depth axis: the
+    view drawn as a panel is (depth-sorted), each label in a colour of its own,
+    without antialiasing, on a `pixels`-wide raster, and the colours read back."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    P = points @ frame.T
+    ids = np.arange(int(labels.max()) + 1) + 1  # one colour per label, 0 left for the background
+    code = np.stack([ids % 256, ids // 256 % 256, np.zeros_like(ids)], axis=1) / 255.0
+    fig = matplotlib.figure.Figure(figsize=(pixels / 100, pixels / 100), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    if faces is not None and len(faces):
+        tri = P[faces]
+        order = np.argsort(tri[:, :, 2].mean(axis=1))
+        ax.add_collection(PolyCollection(tri[order, :, :2], facecolors=code[labels[faces[order, 0]]],
+                                         edgecolors="none", antialiased=False), autolim=False)
+    else:
+        order = np.argsort(P[:, 2])
+        ax.scatter(P[order, 0], P[order, 1], c=code[labels[order]], s=4.0, linewidths=0, antialiased=False)
+    ax.set_xlim(P[:, 0].min(), P[:, 0].max())
+    ax.set_ylim(P[:, 1].min(), P[:, 1].max())
+    ax.set_aspect("equal")
+    ax.axis("off")
+    canvas.draw()
+    rgb = np.asarray(canvas.buffer_rgba())[..., :3].reshape(-1, 3).astype(np.int64)
+    rgb = rgb[rgb[:, 2] == 0]  # the white background has blue
+    seen = np.unique(rgb[:, 0] + 256 * rgb[:, 1]) - 1
+    return seen[(seen >= 0) & (seen <= labels.max())]

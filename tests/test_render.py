@@ -1,0 +1,45 @@
+import numpy as np
+import trimesh
+
+from modalparts.export.ply import part_colors
+from modalparts.render import _visible_labels, parts_preview, view_frame
+
+
+def _redmean(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    r = 0.5 * (a[..., 0] + b[..., 0])
+    d = (a - b) ** 2
+    return np.sqrt((2 + r / 256) * d[..., 0] + 4 * d[..., 1] + (2 + (255 - r) / 256) * d[..., 2])
+
+
+def test_touching_parts_get_contrasting_colours():
+    # a ring of 12 parts: in palette order parts 0 and 10 are blue and light blue, 1 and 11 orange and light
+    # orange, and 10 touches 11 and 0
+    n = 12
+    ring = np.array([[k, (k + 1) % n] for k in range(n)] + [[0, 10], [1, 11]])
+    plain, dealt = part_colors(n), part_colors(n, ring)
+    assert sorted(map(tuple, plain)) == sorted(map(tuple, dealt))  # the same colours, each once
+    worst = [_redmean(c[ring[:, 0]], c[ring[:, 1]]).min() for c in (plain, dealt)]
+    assert worst[1] > 1.25 * worst[0]  # measured 241 against 182
+    assert np.array_equal(part_colors(n, ring), dealt)  # deterministic
+    # red (3) beside brown (5) and purple (4) beside pink (6), in palette order
+    touching = np.array([[3, 5], [4, 6]])
+    plain, dealt = part_colors(10), part_colors(10, touching)
+    assert (_redmean(dealt[[3, 4]], dealt[[5, 6]]) > 1.5 * _redmean(plain[[3, 4]], plain[[5, 6]])).all()
+
+
+def test_a_part_no_view_shows_is_named_in_the_title(tmp_path):
+    # a box whose faces facing -z and +z are one part each, seen along z: both are in view;
+    # a small square hidden inside the box is in neither view
+    box = trimesh.creation.box()
+    p, f = box.vertices, box.faces
+    inner = np.array([[-0.1, -0.1, 0.0], [0.1, -0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.1, 0.0]])
+    pts = np.vstack([p, inner])
+    faces = np.vstack([f, [[8, 9, 10], [8, 10, 11]]])
+    labels = np.r_[np.zeros(len(p), int), np.ones(4, int)]
+    frame = np.eye(3)
+    assert _visible_labels(pts, faces, labels, frame).tolist() == [0]
+    assert _visible_labels(pts, faces, labels, frame * [[-1.0], [1.0], [-1.0]]).tolist() == [0]
+    parts_preview(pts, faces, labels, tmp_path / "p.png", title="box")
+    assert (tmp_path / "p.png").stat().st_size > 0
+    assert view_frame(pts).shape == (3, 3)
