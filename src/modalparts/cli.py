@@ -241,7 +241,8 @@ def _run_pose(args) -> int:
 
     from .export import part_colors, write_ply
     from .export.state import load_state
-    from .skinning import bone_transforms, parse_rotation, pose_vertices, render_pose
+    from .render import render_pose
+    from .skinning import bone_transforms, parse_rotation, pose_vertices
 
     outdir = Path(args.outdir)
     need = [outdir / n for n in ("skeleton.json", "weights.npy", "modes.npz", "labels.txt")]

@@ -16,9 +16,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
+from .errors import InputError  # noqa: E402
 from .export.ply import part_colors  # noqa: E402
+from .skinning import joint_tree  # noqa: E402
 
-__all__ = ["view_frame", "draw_shape", "preview", "parts_preview", "adjacent_parts"]
+__all__ = ["view_frame", "draw_shape", "preview", "parts_preview", "adjacent_parts", "render_pose", "draw_bones"]
 
 MAX_DRAWN_FACES = 60000
 #: an input with more faces, or a cloud with more points, is drawn in the preview from its analysis
@@ -164,8 +166,6 @@ def _boundary_row(fig, gs, dec, frame):
 def _rig_row(fig, spec, dec, frame, big):
     """Sec. 7: the skeleton over the parts, the association weights as blended part colours, and where
     they blend (the largest weight of each vertex)."""
-    from .skinning import draw_bones, joint_tree
-
     sub = spec.subgridspec(1, 3)
     shape = dec.shape
     colors = part_colors(dec.n_parts, adjacent_parts(dec.point_labels, dec.weights)) / 255.0
@@ -260,3 +260,69 @@ def _visible_labels(points, faces, labels, frame, *, pixels: int = 200) -> np.nd
     rgb = rgb[rgb[:, 2] == 0]  # the white background has blue
     seen = np.unique(rgb[:, 0] + 256 * rgb[:, 1]) - 1
     return seen[(seen >= 0) & (seen <= labels.max())]
+
+
+def render_pose(path, vertices, faces, labels, rest_vertices=None, *, skeleton=None, transforms=None,
+                title: str = "") -> None:
+    """Write a PNG of a posed shape, parts coloured, beside its rest pose.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Where the PNG goes.
+    vertices : (N, 3) float
+        Posed positions.
+    faces : (F, 3) int or None
+        Triangles; None (or more than ``render.MAX_DRAWN_FACES``) draws points.
+    labels : (N,) int
+        Part of each vertex (colours as in ``parts.ply``).
+    rest_vertices : (N, 3) float, default=None
+        When given, the rest pose is drawn on the left, seen from the same side.
+    skeleton : dict, default=None
+        When given, its bones are drawn over the shapes (posed with `transforms`
+        on the posed side).
+    transforms : (J, 4, 4) float, default=None
+        The joints' transforms of the pose; identity when None.
+    title : str, default=""
+        Prefix of the panels' titles.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    lab = np.asarray(labels, dtype=np.int64)
+    if V.ndim != 2 or V.shape[1] != 3 or lab.shape != (len(V),) or (lab.size and lab.min() < 0):
+        raise InputError(f"`vertices` (N, 3) and `labels` (N,) >= 0 expected, shapes are {V.shape} and {lab.shape}")
+    if rest_vertices is not None and np.shape(rest_vertices) != V.shape:
+        raise InputError(f"`rest_vertices` should have shape {V.shape}, shape is {np.shape(rest_vertices)}")
+    colors = part_colors(int(lab.max()) + 1)[lab]
+    panels = [(V, "posed", transforms)]
+    if rest_vertices is not None:
+        panels.insert(0, (np.asarray(rest_vertices, dtype=np.float64), "rest", None))
+    frame = view_frame(panels[0][0])
+    tree = joint_tree(skeleton) if skeleton is not None else None
+    fig, axes = plt.subplots(1, len(panels), figsize=(7 * len(panels), 6.5), dpi=100, squeeze=False)
+    for ax, (pts, side, A) in zip(axes[0], panels, strict=True):
+        draw_shape(ax, pts, faces, colors, frame, title=f"{title}{': ' if title else ''}{side}")
+        if tree is not None:
+            draw_bones(ax, tree, A, frame)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def draw_bones(ax, tree, A, frame) -> None:
+    """Draw the bones (parent head to head, leaf head to tail) of `tree`
+    (:class:`modalparts.skinning.JointTree`) moved by transforms `A` (or at rest)."""
+    J = len(tree.parents)
+    A = np.broadcast_to(np.eye(4), (J, 4, 4)) if A is None else np.asarray(A, dtype=np.float64)
+    # a joint's head moves with its own transform (it is the rotation's fixed point), its tail too
+    heads = np.einsum("jab,jb->ja", A[:, :3, :3], tree.heads) + A[:, :3, 3]
+    tails = np.einsum("jab,jb->ja", A[:, :3, :3], tree.tails) + A[:, :3, 3]
+    has_child = np.zeros(J, bool)
+    has_child[tree.parents[tree.parents >= 0]] = True
+    kids = np.flatnonzero(tree.parents >= 0)
+    segs = [(heads[tree.parents[k]], heads[k]) for k in kids]
+    segs += [(heads[k], tails[k]) for k in np.flatnonzero(~has_child)]
+    for a, b in segs:
+        s = np.stack([a, b]) @ frame[:2].T
+        ax.plot(s[:, 0], s[:, 1], "-", color="k", lw=1.5, zorder=5)
+    h = heads @ frame[:2].T
+    ax.plot(h[:, 0], h[:, 1], "o", ms=4, mfc="w", mec="k", zorder=6)

@@ -35,7 +35,6 @@ __all__ = [
     "bone_transforms",
     "pose_vertices",
     "fit_bone_transforms",
-    "render_pose",
 ]
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
@@ -378,73 +377,3 @@ def fit_bone_transforms(rest, posed, labels, *, n_parts: int | None = None) -> n
     out[:, :3, :3] = R
     out[:, :3, 3] = cq - np.einsum("kab,kb->ka", R, cp)
     return out
-
-
-def render_pose(path, vertices, faces, labels, rest_vertices=None, *, skeleton=None, transforms=None,
-                title: str = "") -> None:
-    """Write a PNG of a posed shape, parts coloured, beside its rest pose.
-
-    Parameters
-    ----------
-    path : str or path-like
-        Where the PNG goes.
-    vertices : (N, 3) float
-        Posed positions.
-    faces : (F, 3) int or None
-        Triangles; None (or more than ``render.MAX_DRAWN_FACES``) draws points.
-    labels : (N,) int
-        Part of each vertex (colours as in ``parts.ply``).
-    rest_vertices : (N, 3) float, default=None
-        When given, the rest pose is drawn on the left, seen from the same side.
-    skeleton : dict, default=None
-        When given, its bones are drawn over the shapes (posed with `transforms`
-        on the posed side).
-    transforms : (J, 4, 4) float, default=None
-        The joints' transforms of the pose; identity when None.
-    title : str, default=""
-        Prefix of the panels' titles.
-    """
-    import matplotlib.pyplot as plt
-
-    from .export.ply import part_colors
-    from .render import draw_shape, view_frame
-
-    V = np.asarray(vertices, dtype=np.float64)
-    lab = np.asarray(labels, dtype=np.int64)
-    if V.ndim != 2 or V.shape[1] != 3 or lab.shape != (len(V),) or (lab.size and lab.min() < 0):
-        raise InputError(f"`vertices` (N, 3) and `labels` (N,) >= 0 expected, shapes are {V.shape} and {lab.shape}")
-    if rest_vertices is not None and np.shape(rest_vertices) != V.shape:
-        raise InputError(f"`rest_vertices` should have shape {V.shape}, shape is {np.shape(rest_vertices)}")
-    colors = part_colors(int(lab.max()) + 1)[lab]
-    panels = [(V, "posed", transforms)]
-    if rest_vertices is not None:
-        panels.insert(0, (np.asarray(rest_vertices, dtype=np.float64), "rest", None))
-    frame = view_frame(panels[0][0])
-    tree = joint_tree(skeleton) if skeleton is not None else None
-    fig, axes = plt.subplots(1, len(panels), figsize=(7 * len(panels), 6.5), dpi=100, squeeze=False)
-    for ax, (pts, side, A) in zip(axes[0], panels, strict=True):
-        draw_shape(ax, pts, faces, colors, frame, title=f"{title}{': ' if title else ''}{side}")
-        if tree is not None:
-            draw_bones(ax, tree, A, frame)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-def draw_bones(ax, tree: JointTree, A, frame) -> None:
-    """Draw the bones (parent head to head, leaf head to tail) of `tree` moved by transforms `A` (or at rest)."""
-    J = len(tree.parents)
-    A = np.broadcast_to(np.eye(4), (J, 4, 4)) if A is None else np.asarray(A, dtype=np.float64)
-    # a joint's head moves with its own transform (it is the rotation's fixed point), its tail too
-    heads = np.einsum("jab,jb->ja", A[:, :3, :3], tree.heads) + A[:, :3, 3]
-    tails = np.einsum("jab,jb->ja", A[:, :3, :3], tree.tails) + A[:, :3, 3]
-    has_child = np.zeros(J, bool)
-    has_child[tree.parents[tree.parents >= 0]] = True
-    kids = np.flatnonzero(tree.parents >= 0)
-    segs = [(heads[tree.parents[k]], heads[k]) for k in kids]
-    segs += [(heads[k], tails[k]) for k in np.flatnonzero(~has_child)]
-    for a, b in segs:
-        s = np.stack([a, b]) @ frame[:2].T
-        ax.plot(s[:, 0], s[:, 1], "-", color="k", lw=1.5, zorder=5)
-    h = heads @ frame[:2].T
-    ax.plot(h[:, 0], h[:, 1], "o", ms=4, mfc="w", mec="k", zorder=6)
