@@ -314,3 +314,35 @@ def test_gltf_without_its_bin_names_the_file(tmp_path):
         load(tmp_path / "nobin.gltf")
     (tmp_path / "x.bin").write_bytes(blob)
     assert len(load(tmp_path / "nobin.gltf").points) == len(ball.vertices)
+
+
+# --- item 1: a scene of many meshes, most of them small ------------------------------------------------------
+
+
+def test_a_scene_of_many_small_meshes_under_transformed_nodes(tmp_path):
+    """An engine-like assembly: 3 larger parts and 25 small ones (each under 1% of the vertices),
+    every one under a node with its own rotation, scale and offset: every file written, every
+    vertex labelled. (The assembly of issue 19 left analysis points without a part; this scene
+    did not reproduce it before the fix, which gives such points their nearest point's part,
+    tests/test_pipeline.py::test_points_left_without_a_part_take_their_nearest_points.)"""
+    rng = np.random.default_rng(3)
+    scene = trimesh.Scene()
+    big = [trimesh.creation.cylinder(radius=0.3, height=2.0, sections=40),
+           trimesh.creation.capsule(height=1.5, radius=0.25, count=[16, 16]),
+           trimesh.creation.icosphere(subdivisions=2)]
+    small = [trimesh.creation.box(extents=rng.uniform(0.05, 0.2, 3)) for _ in range(25)]
+    for k, mesh in enumerate(big + small):
+        T = trimesh.transformations.random_rotation_matrix(rng.random(3))
+        T[:3, :3] *= rng.uniform(0.5, 2.0)
+        T[:3, 3] = [3.0 * (k % 6), 3.0 * (k // 6), 0.0]
+        scene.add_geometry(mesh, node_name=f"n{k}", transform=T)
+    path = tmp_path / "assembly.glb"
+    scene.export(path)
+    out = tmp_path / "out"
+    assert main(["-q", "decompose", str(path), "-o", str(out), "--no-preview"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    labels = np.loadtxt(out / "labels.txt", dtype=int)
+    n = sum(len(m.vertices) for m in big + small)
+    assert labels.shape == (n,) and labels.min() >= 0
+    assert summary["n_parts"] >= 3  # at least one part per large piece
+    assert np.load(out / "weights.npy").shape == (n, summary["n_parts"])
