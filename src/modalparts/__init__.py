@@ -4,6 +4,7 @@ analysis (Huang, Wicke, Adams, Guibas, Eurographics 2009)."""
 __version__ = "0.1.0"
 
 from .articulation import articulation, weighted_rigidity
+from .batch import batch
 from .boundary import kernels_and_supports, optimize_boundaries, patch_groups
 from .clustering import Clustering, cluster
 from .energy import arap_energy, arap_hessian, arap_operators, local_rigidity
@@ -56,6 +57,7 @@ __all__ = [
     "rand_distance",
     "Decomposition",
     "decompose",
+    "batch",
     "refine_saved_part",
     "rig",
     "ModalPartsError",

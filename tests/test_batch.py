@@ -1,0 +1,246 @@
+"""modalparts batch on Dask: a local cluster, an external scheduler with a worker killed, resume, timeouts."""
+
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+pytest.importorskip("distributed")
+
+from modalparts.batch import batch, expand_inputs, folder_names, is_complete, main  # noqa: E402
+
+from shapes import capsule_chain  # noqa: E402
+
+FAST = ["--modes", "20", "--max-points", "400", "--no-preview"]
+OPTS = {"n_modes": 20, "max_points": 400, "preview": False}
+PY = [sys.executable, "-c"]
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    """7 small tubes (470-806 vertices) and a file of random bytes named .obj, in one folder."""
+    folder = tmp_path_factory.mktemp("inputs")
+    for i in range(7):
+        p, f, _ = capsule_chain(2 + i % 3, per_length=14, n_around=12, bend=20.0 + 5 * i)
+        trimesh.Trimesh(p, f, process=False).export(folder / f"tube{i}.obj")
+    (folder / "bad.obj").write_bytes(np.random.default_rng(0).bytes(3000))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def good(inputs):
+    return sorted(p for p in inputs.glob("tube*.obj"))
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A local cluster of 2 single-threaded worker processes, shared by the API tests."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, silence_logs=logging.ERROR,
+                      dashboard_address=None) as cluster, Client(cluster) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def reference(good, client, tmp_path_factory):
+    """An uninterrupted batch of the 7 good inputs through the Python API: (folder, rows)."""
+    out = tmp_path_factory.mktemp("reference")
+    return out, batch([str(p) for p in good], out, client=client, **OPTS)
+
+
+def read_index(out):
+    return [json.loads(line) for line in (Path(out) / "index.jsonl").read_text().splitlines()]
+
+
+def test_names_and_inputs(tmp_path):
+    assert folder_names(["a/x.obj", "b/x.off", "c/X.ply", "x-2.obj", "d/x.obj"]) == ["x", "x-2", "X-3", "x-2-2", "x-4"]
+    assert folder_names(["index.jsonl.obj", ".obj"]) == ["index.jsonl-2", "_.obj"]
+    for name in ("a.obj", "b.off", "c.xyz", "notes.md"):
+        (tmp_path / name).write_text("")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "d.obj").write_text("")
+    (tmp_path / "list.txt").write_text("# a list\nsub/d.obj\n\nmissing.obj\n")
+    got = expand_inputs([str(tmp_path / "b.off"), str(tmp_path), str(tmp_path / "**" / "*.obj"),
+                         "@" + str(tmp_path / "list.txt")], exclude=tmp_path / "sub")
+    # the folder's files of known formats (list.txt is one: a text point cloud), each once, none under exclude
+    assert [p.name for p in got] == ["b.off", "a.obj", "c.xyz", "list.txt", "missing.obj"]
+
+
+def test_local_cluster_bad_input_in_index(inputs, tmp_path, capsys):
+    """The CLI on a local cluster of 2 workers: 8 inputs, the bad one an error line, the other 7 complete."""
+    out = tmp_path / "out"
+    assert main(["batch", str(inputs), "-o", str(out), "--jobs", "2", *FAST]) == 1  # 1: some input failed
+    rows = read_index(out)
+    assert len(rows) == 8 and len({r["output"] for r in rows}) == 8
+    bad = [r for r in rows if r["status"] == "error"]
+    assert [r["output"] for r in bad] == ["bad"] and "bad.obj" in bad[0]["error"] and "\n" not in bad[0]["error"]
+    for r in rows:
+        assert set(r) >= {"input", "output", "status", "error", "parts", "seconds", "peak_memory_mb"}
+        assert r["seconds"] >= 0 and r["peak_memory_mb"] > 10
+        folder = out / r["output"]
+        if r["status"] == "ok":
+            assert is_complete(folder) and r["parts"] >= 1 and r["error"] is None
+            n = len(trimesh.load(r["input"], process=False).vertices)
+            assert len((folder / "labels.txt").read_text().split()) == n
+            assert not [p for p in folder.iterdir() if p.name.startswith(".")]
+        else:
+            assert not folder.exists() or not (folder / "summary.json").exists()
+    err = capsys.readouterr().err
+    assert "[8/8]" in err and "7 done, 1 failed" in err and "remaining" in err and "Traceback" not in err
+
+
+def test_api_returns_rows(reference, good):
+    out, rows = reference
+    assert [r["input"] for r in rows] == [str(p.resolve()) for p in good]  # input order
+    assert [r["output"] for r in rows] == [p.stem for p in good]
+    assert all(r["status"] == "ok" and not r["resumed"] and is_complete(out / r["output"]) for r in rows)
+    assert sorted(r["output"] for r in read_index(out)) == sorted(r["output"] for r in rows)
+
+
+def test_interrupted_and_resumed_equals_uninterrupted(reference, good, client, tmp_path):
+    """A batch stopped (Ctrl-C) after some results and resumed ends with the same files as the uninterrupted one."""
+    ref, _ = reference
+    out = tmp_path / "out"
+    cmd = PY + ["import sys; from modalparts.batch import main; sys.exit(main(sys.argv[1:]))",
+                "batch", *map(str, good), "-o", str(out), "--jobs", "2", *FAST]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if (out / "index.jsonl").exists() and len(read_index(out)) >= 2:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    # the complete folders: those in the index, and one whose line the stop may have cut off
+    done = [p.stem for p in good if is_complete(out / p.stem)]
+    assert set(r["output"] for r in read_index(out)) <= set(done)
+    assert 2 <= len(done) < len(good) and "--resume" in err
+    # a write cut short by a killed worker: files without summary.json, and the staging folder
+    todo = sorted(set(p.stem for p in good) - set(done))[0]
+    (out / todo).mkdir(exist_ok=True)
+    (out / todo / "labels.txt").write_text("0\n")
+    (out / todo / ".modalparts-cut").mkdir(exist_ok=True)
+    stamps = {n: (out / n / "summary.json").stat().st_mtime_ns for n in done}
+
+    rows = batch([str(p) for p in good], out, client=client, resume=True, **OPTS)
+    assert all(r["status"] == "ok" for r in rows)
+    assert sorted(r["output"] for r in rows if r["resumed"]) == sorted(done)
+    assert {n: (out / n / "summary.json").stat().st_mtime_ns for n in done} == stamps  # not decomposed again
+    assert sorted(r["output"] for r in read_index(out)) == sorted(p.stem for p in good)
+    for p in good:
+        a, b = out / p.stem, ref / p.stem
+        assert sorted(f.name for f in a.iterdir()) == sorted(f.name for f in b.iterdir())
+        for name in ("labels.txt", "faces.seg", "skeleton.json"):
+            assert (a / name).read_bytes() == (b / name).read_bytes(), (p.stem, name)
+
+
+def test_resume_with_other_options_is_refused(reference, good, capsys):
+    out, _ = reference
+    assert main(["-q", "batch", *map(str, good), "-o", str(out), "--resume", "--modes", "21", "--max-points", "400",
+                 "--no-preview"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "other options" in err
+
+
+def test_timeout_is_an_error_line(good, client, tmp_path):
+    rows = batch([str(good[0])], tmp_path, client=client, timeout=0.05, **OPTS)
+    assert rows[0]["status"] == "error" and "timed out after 0.05 s" in rows[0]["error"]
+    assert not (tmp_path / good[0].stem / "summary.json").exists()
+    # the worker goes on: the next task is its own
+    assert batch([str(good[1])], tmp_path, client=client, timeout=60, **OPTS)[0]["status"] == "ok"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["{tmp}/nothing/*.obj"], "no inputs found"),
+    (["{good}", "--scheduler", "tcp://127.0.0.1:9"], "no Dask scheduler reachable"),
+    (["{good}", "--scheduler", "{tmp}/missing.json"], "no such scheduler file"),
+    (["{good}", "--memory-limit", "lots"], "expected a size"),
+    (["{good}", "--jobs", "0"], "positive integer"),
+])
+def test_bad_command_one_line_exit_2(good, tmp_path, capsys, args, message):
+    argv = ["batch", *[a.format(tmp=tmp_path, good=good[0]) for a in args], "-o", str(tmp_path / "o")]
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    errors = [line for line in lines if "error" in line]
+    assert len(errors) == 1 and message in errors[0] and errors[0] == lines[-1], lines
+    assert not (tmp_path / "o").exists()
+
+
+def _wait_for(predicate, seconds, what):
+    deadline = time.monotonic() + seconds
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def test_external_scheduler_worker_killed(good, tmp_path):
+    """A real scheduler and two workers on 127.0.0.1; one worker is killed (SIGKILL) while it runs a task,
+    which is then run on the other: every input completes."""
+    from distributed import Client
+
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", "0", "--no-dashboard", "--scheduler-file", str(sched_file)], **quiet)]
+    try:
+        _wait_for(sched_file.exists, 60, "the scheduler file")
+        workers = {}
+        for name in ("w0", "w1"):
+            workers[name] = subprocess.Popen(
+                [sys.executable, "-m", "distributed.cli.dask_worker", "--scheduler-file", str(sched_file),
+                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1", "--name", name], **quiet)
+            procs.append(workers[name])
+        killed = {}
+        with Client(scheduler_file=str(sched_file), timeout=30) as watch:
+            watch.wait_for_workers(2, timeout=60)
+            names = {a: w["name"] for a, w in watch.scheduler_info()["workers"].items()}
+
+            def kill_first_busy():  # SIGKILL the first worker seen running one of the batch's tasks
+                deadline = time.monotonic() + 60
+                while time.monotonic() < deadline and not killed:
+                    busy = [a for a, keys in watch.processing().items()
+                            if any(str(k).startswith("modalparts-") for k in keys)]
+                    if busy:
+                        time.sleep(0.2)  # well inside the task (each takes over a second)
+                        keys = watch.processing().get(busy[0], ())
+                        running = [str(k)[len("modalparts-"):].rsplit("-", 1)[0] for k in keys]
+                        workers[names[busy[0]]].send_signal(signal.SIGKILL)
+                        killed[busy[0]] = running
+                    time.sleep(0.02)
+
+            killer = threading.Thread(target=kill_first_busy, daemon=True)
+            killer.start()
+            out = tmp_path / "out"
+            assert main(["-q", "batch", *map(str, good), "-o", str(out), "--scheduler", str(sched_file), *FAST]) == 0
+            killer.join(5)
+        assert killed, "no worker was killed"
+        (addr, running), = killed.items()
+        assert [n for n, p in workers.items() if p.poll() is not None] == [names[addr]]
+        rows = read_index(out)
+        assert len(rows) == len(good) and all(r["status"] == "ok" for r in rows)
+        assert all(is_complete(out / p.stem) for p in good)
+        # the tasks the killed worker was running were run again by the other one
+        assert running and all(r["worker"] != addr for r in rows if r["output"] in running)
+    finally:
+        for p in procs[::-1]:
+            if p.poll() is None:
+                p.kill()
+            p.wait(10)
