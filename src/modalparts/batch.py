@@ -35,7 +35,7 @@ from pathlib import Path
 
 from .errors import InputError, ModalPartsError
 
-__all__ = ["batch", "expand_inputs", "folder_names", "is_complete", "add_parser", "run", "main"]
+__all__ = ["batch", "local_client", "expand_inputs", "folder_names", "is_complete", "add_parser", "run", "main"]
 
 log = logging.getLogger("modalparts.batch")
 
@@ -335,6 +335,13 @@ def _engine(client, scheduler, jobs, memory_limit):
         cluster.close()
 
 
+def local_client(jobs=None, memory_limit="auto"):
+    """A context manager giving a ``distributed.Client`` of a local cluster set up as :func:`batch`'s
+    own (`jobs` single-threaded worker processes, one BLAS thread each, a dying worker's task run once
+    more), for several batches on one cluster."""
+    return _engine(None, None, jobs or _cores(), memory_limit)
+
+
 def _dashboard(client, local: bool) -> str | None:
     """The dashboard's address, if the scheduler serves one (a local one needs bokeh)."""
     import importlib.util
@@ -481,6 +488,8 @@ def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, cl
         link = _dashboard(c, local=client is None and not scheduler)
         if link:
             log.info("batch: Dask dashboard at %s", link)
+        if not c.scheduler_info().get("workers"):
+            log.warning("batch: the scheduler has no workers yet; the tasks wait for some")
         futures = {}
         for i, (p, name) in enumerate(todo):
             f = c.submit(run_one, str(p), str(out), name, options, preview=preview, timeout=timeout, version=version,
