@@ -1,7 +1,7 @@
 """Princeton Segmentation Benchmark: modalparts against the human segmentations.
 
     python benchmarks/psb.py DATA_DIR [--out DIR] [--models 1,81] [--half odd|even] [--jobs N]
-                             [--parts auto|benchmark] [--reuse] [--markdown PATH] [--input mesh|cloud]
+                             [--batch] [--parts auto|benchmark] [--reuse] [--markdown PATH] [--input mesh|cloud]
                              [--[no-]hierarchy] [--[no-]creases] [--set KEY=VALUE ...]
 
 DATA_DIR is laid out like ../shared/data/psb-dev: ``off/<id>.off`` and
@@ -16,7 +16,9 @@ and overall, modalparts and humans side by side, with seconds per model;
 written: a bar chart per measure over the categories, ``OUT/psb_<measure>.png``,
 and with ``--markdown`` the same tables in a Markdown file.
 ``--reuse`` scores existing ``OUT/seg/<id>.seg`` files instead of decomposing again.
-``--jobs N`` runs N models at a time (one BLAS thread each); ``--half odd`` keeps
+``--jobs N`` runs N models at a time (one BLAS thread each); ``--batch`` runs the
+decompositions through ``modalparts.batch`` on a local Dask cluster of N workers instead
+(results in ``OUT/batch/<id>/`` as ``modalparts batch`` writes them, then scored); ``--half odd`` keeps
 the odd ids (the half that thresholds are chosen on), ``--half even`` the other.
 ``--set KEY=VALUE`` passes a keyword to ``decompose`` (a Python literal).
 ``--modes-cache DIR`` keeps every model's modes in DIR, keyed by a hash of its
@@ -170,6 +172,49 @@ def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int]
     }
 
 
+def decompose_batch(data: Path, out: Path, ids: list[int], *, parts: str, targets: list[int], cloud: bool,
+                    options: dict, modes_cache: Path | None, jobs: int) -> dict[int, float]:
+    """Decompose the models `ids` through ``modalparts.batch`` on a local cluster of `jobs` workers and write
+    their ``OUT/seg/<id>.seg``; each model's decompose seconds (its summary's total)."""
+    from modalparts.batch import batch, local_client
+
+    inputs = {mid: data / "off" / f"{mid}.off" for mid in ids}
+    if cloud:  # the vertices alone, as a point cloud file
+        (out / "clouds").mkdir(parents=True, exist_ok=True)
+        for mid in ids:
+            inputs[mid] = out / "clouds" / f"{mid}.npy"
+            np.save(inputs[mid], load(data / "off" / f"{mid}.off").points)
+    groups: dict[int | None, list[int]] = {}
+    for mid in ids:  # one batch per part count (the benchmark's counts differ by model)
+        if parts == "benchmark" and mid - 1 >= len(targets):
+            raise SystemExit(f"psb.py: nSeg-ByModel.txt has no count for model {mid}")
+        groups.setdefault(targets[mid - 1] if parts == "benchmark" else None, []).append(mid)
+    seconds, failed = {}, []
+    with local_client(jobs) as client:
+        if modes_cache is not None:
+            client.run(cache_modes, modes_cache)
+        for n_parts, group in groups.items():
+            root = out / ("batch" if n_parts is None else f"batch-k{n_parts}")
+            # the largest models first: the batch orders its tasks by file size
+            rows = batch([str(inputs[m]) for m in group], root, client=client, n_parts=n_parts, rigging=False,
+                         preview=False, **options)
+            for mid, row in zip(group, rows, strict=True):
+                if row["status"] != "ok":
+                    failed.append(f"{mid}: {row['error']}")
+                    continue
+                folder = root / row["output"]
+                if cloud:
+                    shape = load(data / "off" / f"{mid}.off")
+                    labels = face_labels_from_vertices(shape.faces, np.loadtxt(folder / "labels.txt", dtype=np.int64))
+                else:
+                    labels = np.loadtxt(folder / "faces.seg", dtype=np.int64, ndmin=1)
+                write_seg(out / "seg" / f"{mid}.seg", labels)
+                seconds[mid] = json.loads((folder / "summary.json").read_text())["timings"]["total"]
+    if failed:
+        raise SystemExit("psb.py: the batch failed on model(s) " + "; ".join(failed))
+    return seconds
+
+
 def fmt(x) -> str:
     return "-" if x is None or not np.isfinite(x) else f"{x:.3f}"
 
@@ -317,6 +362,8 @@ def main(argv=None) -> int:
     ap.add_argument("--modes-cache", type=Path, metavar="DIR", help="reuse the modes of a Hessian seen before")
     ap.add_argument("--half", choices=("odd", "even"), help="only the odd (tuning) or the even (reporting) ids")
     ap.add_argument("--jobs", type=int, default=1, help="models decomposed at a time (default 1)")
+    ap.add_argument("--batch", action="store_true",
+                    help="decompose through modalparts.batch on a local Dask cluster of --jobs workers")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a decompose keyword, VALUE a Python literal (repeatable)")
     add_flags(ap)
@@ -339,6 +386,12 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     kw = {"parts": args.parts, "targets": targets, "reuse": args.reuse, "cloud": args.input == "cloud",
           "options": options, "modes_cache": args.modes_cache}
+    batch_seconds = {}
+    if args.batch and not args.reuse:  # decompose on Dask first, then score the seg files it wrote
+        batch_seconds = decompose_batch(args.data, args.out, ids, parts=args.parts, targets=targets,
+                                        cloud=args.input == "cloud", options=options, modes_cache=args.modes_cache,
+                                        jobs=args.jobs)
+        kw.update(reuse=True, modes_cache=None)
     if args.jobs > 1:
         os.environ.update({k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")})
         pool = ProcessPoolExecutor(args.jobs)
@@ -350,6 +403,7 @@ def main(argv=None) -> int:
         results = (run_model(args.data, args.out, mid, **kw) for mid in ids)
     for r in results:
         mid = r["id"]
+        r["seconds"] = batch_seconds.get(mid, r["seconds"])
         say(f"model {mid} ({r['category']}, {r['faces']} faces): {r['parts']} parts, decompose {fmt(r['seconds'])} s, "
             f"evaluation {r['eval_seconds']:.2f} s; 1-RI {fmt(r['ours']['rand_distance'])} "
             f"(humans {fmt(r['human']['rand_distance'] if r['human'] else None)})")
