@@ -478,6 +478,8 @@ def batch(inputs, out, *, client=None, scheduler=None, jobs=None, memory_limit="
 def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, client, scheduler, jobs,
                memory_limit) -> None:
     """Submit `todo`'s tasks; put each row in `rows` and append it to `index` as it finishes."""
+    from concurrent.futures import CancelledError
+
     from distributed import KilledWorker, as_completed
 
     # the largest inputs first, so that the last to finish are short
@@ -506,6 +508,8 @@ def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, cl
                         row = _row(p, name, status="error",
                                    error=f"its worker died {exc.allowed_failures + 1} times (killed, or over its "
                                          "memory limit)")
+                    except CancelledError:
+                        row = _row(p, name, status="error", error="cancelled on the scheduler")
                     except Exception as exc:  # noqa: BLE001 - e.g. a worker without modalparts
                         row = _row(p, name, status="error", error=_one_line(exc))
                     f.release()
