@@ -45,6 +45,9 @@ log = logging.getLogger(__name__)
 MESH_FORMATS = (".obj", ".off", ".ply", ".stl", ".gltf", ".glb")
 POINT_FORMATS = (".ply", ".xyz", ".pts", ".txt", ".npy")
 MIN_POINTS = 10
+# the range of coordinates computed with: the fourth powers in squared triangle areas overflow from 1e77
+# and vanish below a size of 1e-77 (a shape of 1e-85 had "every face has zero area")
+MAX_COORDINATE, MIN_SIZE = 1e50, 1e-50
 
 
 @dataclass(frozen=True, eq=False)
@@ -123,6 +126,14 @@ def _validate(points, faces):
     points = check_points(points)
     if len(points) < MIN_POINTS:
         raise InputError(f"too few points: {len(points)}, at least {MIN_POINTS} are needed")
+    big = np.abs(points).max()
+    if big > MAX_COORDINATE:
+        raise InputError(f"coordinates as large as {big:.3g}: beyond {MAX_COORDINATE:g} the computation "
+                         "overflows; scale the shape down")
+    size = np.linalg.norm(np.ptp(points, axis=0))
+    if 0 < size < MIN_SIZE:
+        raise InputError(f"the shape spans only {size:.3g}: below {MIN_SIZE:g} the computation underflows; "
+                         "scale it up")
     if faces is not None:
         faces = None if np.asarray(faces).size == 0 else check_faces(faces, len(points))
     return np.ascontiguousarray(points), faces
@@ -190,22 +201,29 @@ def load(path) -> Shape:
             f"unknown format {suffix or '(no suffix)'!r} of {path.name}; "
             f"supported: {', '.join(known)}"
         )
-    polygon_of = None
     try:
-        if suffix == ".npy":
-            points, faces = np.load(path, allow_pickle=False), None
-        elif suffix in (".xyz", ".pts", ".txt"):
-            points, faces = _load_text_points(path), None
-        elif suffix in _READERS:
-            points, faces, polygon_of = _READERS[suffix](path)
-        else:
-            points, faces = _load_trimesh(path, suffix)
+        # NaN and overflow met while reading (trimesh's too) go unsaid: the checks of Shape say them
+        with np.errstate(all="ignore"):
+            points, faces, polygon_of = _read(path, suffix)
     except InputError:
         raise
     except Exception as exc:  # a parser's own error: report it in one line
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        if not msg or not isinstance(exc, (ValueError, OSError)):  # a slip on bad data: "'POSITION'" says little
+            msg = f"malformed or unsupported content ({type(exc).__name__}{': ' * bool(msg)}{msg})"
         raise InputError(f"cannot read {path.name}: {msg}") from None
     return Shape(points, faces, name=path.stem, polygon_of=polygon_of)
+
+
+def _read(path: Path, suffix: str):
+    """``(points, faces, polygon_of)`` as the file of that suffix holds them."""
+    if suffix == ".npy":
+        return np.load(path, allow_pickle=False), None, None
+    if suffix in (".xyz", ".pts", ".txt"):
+        return _load_text_points(path), None, None
+    if suffix in _READERS:
+        return _READERS[suffix](path)
+    return (*_load_trimesh(path, suffix), None)
 
 
 def _load_text_points(path: Path) -> np.ndarray:
@@ -880,7 +898,8 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
                 )
             keep &= ~dropped
     if keep.sum() < MIN_POINTS:
-        raise InputError(f"too few usable points: {int(keep.sum())}, at least {MIN_POINTS} are needed")
+        where = "" if faces is None or n_comp < 2 else f" (in the largest of {int((sizes > 0).sum())} separate pieces)"
+        raise InputError(f"too few usable points: {int(keep.sum())}{where}, at least {MIN_POINTS} are needed")
     kept = upoints[keep]
     spread = np.linalg.svd(kept - kept.mean(axis=0), compute_uv=False)
     if spread[1] <= 1e-6 * spread[0]:  # a line has no surface: rotations about it cost nothing
