@@ -115,18 +115,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# every file 'decompose' and 'refine' write into a result folder
+RESULT_FILES = ("labels.txt", "faces.seg", "parts.ply", "modes.npz", "weights.npy", "skeleton.json", "rig.glb",
+                "skeleton.bvh", "rig.txt", "preview.png", "summary.json")
+
+
 @contextmanager
 def _staged(outdir: Path):
     """A temporary folder inside `outdir` and the list of file names written there. When the
     block succeeds the files move into `outdir`, summary.json last (an earlier one is removed
-    first, so a half-updated folder never looks complete); the folder is removed either way."""
+    first, so a half-updated folder never looks complete, and so are the earlier result's files
+    that this one does not write: a run without the rig leaves no old rig beside the new parts);
+    the folder is removed either way."""
     tmp = Path(tempfile.mkdtemp(prefix=".modalparts-", dir=outdir))
     names: list[str] = []
     try:
         yield tmp, names
-        stale = outdir / "summary.json"
-        if stale.exists():
-            stale.unlink()
+        (outdir / "summary.json").unlink(missing_ok=True)
+        for name in set(RESULT_FILES) - set(names):
+            (outdir / name).unlink(missing_ok=True)
         for name in sorted(names, key=lambda n: n == "summary.json"):  # stable: the others keep their order
             os.replace(tmp / name, outdir / name)
     finally:
@@ -162,8 +169,8 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
         # the wall-clock accounted for: loading and writing (the summary itself aside) beside the stages
         dec.timings["write"] = time.perf_counter() - t
         dec.timings["io"] = dec.timings.get("load", 0.0) + dec.timings["write"]
-        write_summary(tmp / "summary.json", dec)
         names.append("summary.json")
+        write_summary(tmp / "summary.json", dec, files=names)
     return [outdir / n for n in names]
 
 
@@ -228,8 +235,9 @@ def _run_refine(args) -> int:
         if not args.no_preview:
             parts_preview(state["input_points"], faces, labels, tmp / "preview.png", title=summary.get("input", ""))
             names.append("preview.png")
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
         names.append("summary.json")
+        summary["files"] = names
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     log.info("part %d split into parts %s; %d parts in all", info["part"], info["new_parts"], n_parts)
     return 0
 

@@ -24,8 +24,9 @@ def _clean(obj):
     return obj
 
 
-def summary(dec) -> dict:
-    """The summary of a :class:`~modalparts.Decomposition` as plain JSON types."""
+def summary(dec, files=None) -> dict:
+    """The summary of a :class:`~modalparts.Decomposition` as plain JSON types; `files`: the
+    names of the result folder's files (this one's too), so that its completeness can be checked."""
     from .. import __version__
 
     m = dec.modes
@@ -57,11 +58,12 @@ def summary(dec) -> dict:
             },
             "parameters": dec.parameters,
             "timings": {k: round(v, 4) for k, v in dec.timings.items()},
+            "files": files,
         }
     )
 
 
-def write_summary(path, dec) -> None:
+def write_summary(path, dec, files=None) -> None:
     with open(path, "w", encoding="utf-8") as fh:
-        json.dump(summary(dec), fh, indent=1)
+        json.dump(summary(dec, files), fh, indent=1)
         fh.write("\n")
