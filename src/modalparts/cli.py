@@ -140,6 +140,28 @@ def _staged(outdir: Path):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+@contextmanager
+def _warnings_held(quiet: bool):
+    """With -q, the warnings of a run held back until it succeeds, then written: a failing run
+    says one line, its error (after "only 24 non-trivial modes exist" it would be two)."""
+    handler = log.handlers[0] if quiet and log.handlers else None
+    records = []
+
+    def hold(record):
+        records.append(record)
+        return False
+
+    if handler is not None:
+        handler.addFilter(hold)
+    try:
+        yield
+    finally:
+        if handler is not None:
+            handler.removeFilter(hold)
+    for record in records:
+        handler.handle(record)
+
+
 def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     """Write every output into `outdir`, atomically: all files go to a
     temporary folder first and are moved in at the end, summary.json last."""
@@ -323,10 +345,16 @@ def _import_writers(preview: bool) -> None:
 
 
 def _run_decompose(args, input_path: Path, outdir: Path) -> int:
+    with _warnings_held(args.quiet):
+        return _decompose_one(args, input_path, outdir)
+
+
+def _decompose_one(args, input_path: Path, outdir: Path) -> int:
     from .pipeline import decompose
     from .shape import load
 
     t = time.perf_counter()
+    _check_writable(outdir)
     shape = load(input_path)
     loaded = time.perf_counter() - t
     log.info("loaded %s: %d points, %s faces", input_path.name, len(shape.points),
@@ -362,6 +390,27 @@ def _run_decompose(args, input_path: Path, outdir: Path) -> int:
     return 0
 
 
+def _check_writable(outdir: Path) -> None:
+    """An InputError before any work when `outdir` cannot be written: it or a folder above it is a
+    file, or the nearest existing folder above it denies writing."""
+    near = outdir
+    while not os.path.lexists(near) and near.parent != near:
+        near = near.parent
+    if not near.is_dir():
+        raise InputError(f"cannot write {outdir}: {near} is not a folder")
+    if not os.access(near, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write {outdir}: no permission to write in {near}")
+
+
+def _message(exc: BaseException) -> str:
+    """The one line that tells the user what went wrong."""
+    if isinstance(exc, MemoryError):
+        return "out of memory; try a smaller --max-points"
+    if isinstance(exc, OSError):
+        return f"{exc.strerror or exc}: {exc.filename or ''}"
+    return str(exc)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -392,18 +441,12 @@ def main(argv=None) -> int:
         if not input_path.exists():
             raise InputError(f"no such file: {input_path}")
         return _run_decompose(args, input_path, outdir)
-    except ModalPartsError as exc:
-        sys.stderr.write(f"modalparts: error: {exc}\n")
-        return 2
-    except MemoryError:
-        sys.stderr.write("modalparts: error: out of memory; try a smaller --max-points\n")
-        return 1
     except KeyboardInterrupt:
         sys.stderr.write("modalparts: interrupted\n")
         return 130
-    except OSError as exc:
-        sys.stderr.write(f"modalparts: error: {exc.strerror or exc}: {exc.filename or ''}\n")
-        return 2
+    except (ModalPartsError, OSError, MemoryError) as exc:
+        sys.stderr.write(f"modalparts: error: {_message(exc)}\n")
+        return 1 if isinstance(exc, MemoryError) else 2
 
 
 if __name__ == "__main__":  # pragma: no cover
