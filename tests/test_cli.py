@@ -283,3 +283,72 @@ def test_demo_refines_the_cow(tmp_path):
     assert summary["hierarchy"] and 8 <= summary["n_parts"] <= 16
     assert main(["-q", "demo", "-o", str(tmp_path / "plain"), "--no-preview", "--no-hierarchy"]) == 0
     assert json.loads((tmp_path / "plain" / "summary.json").read_text())["hierarchy"] is None
+
+
+# --- several inputs in one command (issue 19) -------------------------------------------------------------------
+
+FAST = ["--modes", "20", "--max-points", "300", "--no-preview", "--no-rig"]
+
+
+def _result(folder):
+    summary = json.loads((folder / "summary.json").read_text())
+    assert sorted(p.name for p in folder.iterdir()) == sorted(summary["files"])
+    return summary
+
+
+def test_three_inputs_one_bad(tube_file, tmp_path, capsys):
+    ball = trimesh.creation.icosphere(subdivisions=2)
+    ball.export(tmp_path / "ball.glb")
+    (tmp_path / "bad.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 40\nend_header\n1 2\n")
+    inputs = [str(tube_file), str(tmp_path / "bad.ply"), str(tmp_path / "ball.glb")]
+    assert main(["-q", "decompose", *inputs, "-o", str(tmp_path / "out"), *FAST]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"modalparts: error: {tmp_path / 'bad.ply'}: "), err
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["ball", "tube"]  # after the bad one too
+    assert _result(tmp_path / "out" / "ball")["n_points"] == len(ball.vertices)
+    assert _result(tmp_path / "out" / "tube")["input"] == "tube"
+
+
+def test_a_folder_of_inputs(tube_file, tmp_path, capsys):
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "b.obj").write_bytes(tube_file.read_bytes())
+    trimesh.creation.icosphere(subdivisions=2).export(folder / "a.ply")
+    (folder / "readme.md").write_text("not an input")
+    (folder / "sub").mkdir()
+    assert main(["-q", "decompose", str(folder), "-o", str(tmp_path / "out"), *FAST]) == 0
+    assert capsys.readouterr().err == ""
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a", "b"]
+    for name in ("a", "b"):
+        _result(tmp_path / "out" / name)
+    # without -o, each result beside its input, as for one file
+    assert main(["-q", "decompose", str(folder), *FAST]) == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["a.ply", "a_parts", "b.obj", "b_parts", "readme.md", "sub"]
+    assert main(["-q", "decompose", str(tmp_path / "in" / "sub"), *FAST]) == 2  # a folder without inputs
+    assert "no mesh or point cloud files in" in capsys.readouterr().err
+
+
+def test_inputs_of_one_stem(tube_file, tmp_path):
+    ball = trimesh.creation.icosphere(subdivisions=2)
+    for sub in ("x", "y"):
+        (tmp_path / sub).mkdir()
+    (tmp_path / "x" / "a.obj").write_bytes(tube_file.read_bytes())
+    ball.export(tmp_path / "x" / "a.ply")
+    ball.export(tmp_path / "y" / "a.ply")
+    inputs = [str(tmp_path / p) for p in ("x/a.ply", "x/a.obj", "y/a.ply")]
+    assert main(["-q", "decompose", *inputs, "-o", str(tmp_path / "out"), *FAST]) == 0
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == ["a", "a-2", "a-3"]  # in input order
+    assert _result(out / "a")["n_points"] == len(ball.vertices)
+    assert _result(out / "a-2")["n_points"] == len(np.loadtxt(out / "a-2" / "labels.txt"))
+    assert _result(out / "a-2")["n_faces"] != _result(out / "a")["n_faces"]  # the tube
+    # without -o: beside each input, apart in the one folder they share
+    assert main(["-q", "decompose", *inputs, *FAST]) == 0
+    assert sorted(p.name for p in (tmp_path / "x").iterdir()) == ["a-2_parts", "a.obj", "a.ply", "a_parts"]
+    assert sorted(p.name for p in (tmp_path / "y").iterdir()) == ["a.ply", "a_parts"]
+
+
+def test_one_input_writes_where_it_did(tube_file, tmp_path):
+    out = tmp_path / "res"
+    assert main(["-q", "decompose", str(tube_file), "-o", str(out), *FAST]) == 0
+    assert (out / "summary.json").exists()  # -o OUT is the result folder itself

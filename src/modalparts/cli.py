@@ -1,4 +1,4 @@
-"""Command line: ``modalparts decompose INPUT``, ``modalparts demo``.
+"""Command line: ``modalparts decompose INPUT...``, ``modalparts demo``.
 
 Parses arguments, calls the pipeline and the writers, maps errors to exit
 codes (a user's mistake: one line on stderr, exit 2). No math here.
@@ -51,7 +51,10 @@ def _positive_float(text):
 
 
 def _add_decompose_options(p):
-    p.add_argument("-o", "--output", metavar="OUTDIR", help="output folder (default: <stem>_parts/ beside the input)")
+    p.add_argument("-o", "--output", metavar="OUTDIR",
+                   help="output folder (default: <stem>_parts/ beside the input); with several inputs or a folder, "
+                        "the folder that receives one result folder per input, named by its stem (default: each "
+                        "beside its input)")
     p.add_argument("--parts", type=_positive_int, metavar="K", help="number of parts (default: automatic, see --count)")
     p.add_argument("--initial-parts", type=_positive_int, metavar="K",
                    help="Sec. 5's count: the over-segmentation the merge starts from (default 14, or --parts if "
@@ -94,8 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("-v", "--verbose", action="store_true", help="more detail on stderr")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    p = sub.add_parser("decompose", help="decompose a mesh or point cloud file")
-    p.add_argument("input", help="mesh (OBJ OFF PLY STL glTF GLB) or point cloud (PLY XYZ PTS NPY)")
+    p = sub.add_parser("decompose", help="decompose mesh or point cloud files")
+    p.add_argument("input", nargs="+",
+                   help="mesh (OBJ OFF PLY STL glTF GLB) or point cloud (PLY XYZ PTS NPY) files, or folders of them")
     _add_decompose_options(p)
     r = sub.add_parser("refine", help="split one part of an earlier result (reuses OUTDIR/modes.npz)")
     r.add_argument("outdir", help="a folder written by 'modalparts decompose'")
@@ -390,6 +394,44 @@ def _decompose_one(args, input_path: Path, outdir: Path) -> int:
     return 0
 
 
+def _inputs(names: list[str], output: str | None) -> list[tuple[Path, Path]]:
+    """(input file, result folder) of each input of a run over several files or folders, as
+    ``modalparts batch`` finds and names them (:func:`modalparts.batch.expand_inputs`: a folder
+    gives its files of a known suffix, sorted; :func:`~modalparts.batch.folder_names`: the stem,
+    ``stem-2`` ... for a stem seen before): in OUTDIR, or without -o ``<name>_parts`` beside each
+    input, the names apart among the inputs of one folder."""
+    from .batch import expand_inputs, folder_names
+
+    paths = expand_inputs(names, exclude=output)
+    if not paths:
+        raise InputError(f"no mesh or point cloud files in {', '.join(names)}")
+    if output:
+        return list(zip(paths, [Path(output) / n for n in folder_names(paths)], strict=True))
+    jobs = {}
+    for parent in dict.fromkeys(p.parent for p in paths):
+        mine = [p for p in paths if p.parent == parent]
+        jobs.update((p, parent / f"{n}_parts") for p, n in zip(mine, folder_names(mine), strict=True))
+    return [(p, jobs[p]) for p in paths]
+
+
+def _run_many(args) -> int:
+    """Decompose each of several inputs into its own result folder, going on after a failure; at
+    the end one line per failed input, and exit 2 if any failed."""
+    if args.output:
+        _check_writable(Path(args.output))
+    jobs = _inputs(args.input, args.output)
+    failed = []
+    for path, outdir in jobs:
+        try:
+            _run_decompose(args, path, outdir)
+        except (ModalPartsError, OSError, MemoryError) as exc:
+            failed.append(f"{path}: {_message(exc)}")
+    log.info("%d of %d inputs decomposed", len(jobs) - len(failed), len(jobs))
+    for line in failed:
+        sys.stderr.write(f"modalparts: error: {line}\n")
+    return 2 if failed else 0
+
+
 def _check_writable(outdir: Path) -> None:
     """An InputError before any work when `outdir` cannot be written: it or a folder above it is a
     file, or the nearest existing folder above it denies writing."""
@@ -436,7 +478,9 @@ def main(argv=None) -> int:
             return _run_refine(args)
         if args.command == "pose":
             return _run_pose(args)
-        input_path = Path(args.input)
+        input_path = Path(args.input[0])
+        if len(args.input) > 1 or input_path.is_dir():
+            return _run_many(args)
         outdir = Path(args.output) if args.output else input_path.parent / f"{input_path.stem}_parts"
         if not input_path.exists():
             raise InputError(f"no such file: {input_path}")
