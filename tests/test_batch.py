@@ -79,7 +79,7 @@ def test_names_and_inputs(tmp_path):
 def test_local_cluster_bad_input_in_index(inputs, tmp_path, capsys):
     """The CLI on a local cluster of 2 workers: 8 inputs, the bad one an error line, the other 7 complete."""
     out = tmp_path / "out"
-    assert main(["batch", str(inputs), "-o", str(out), "--jobs", "2", *FAST]) == 1  # 1: some input failed
+    assert main(["batch", str(inputs), "-o", str(out), "--jobs", "2", *FAST]) == 2  # 2: some input failed
     rows = read_index(out)
     assert len(rows) == 8 and len({r["output"] for r in rows}) == 8
     bad = [r for r in rows if r["status"] == "error"]

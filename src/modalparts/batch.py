@@ -587,8 +587,9 @@ def decompose_options(args) -> dict:
 
 
 def run(args) -> int:
-    """Run ``modalparts batch`` from the parsed `args`; 0 when every input succeeded, 1 when some
-    failed (see index.jsonl), 2 for a mistake of the command (one line on stderr)."""
+    """Run ``modalparts batch`` from the parsed `args`; 0 when every input succeeded, 2 when some
+    failed (their lines in index.jsonl; as ``decompose`` of several inputs) or for a mistake of
+    the command (one line on stderr)."""
     try:
         options = decompose_options(args)
         if options.pop("stiffness", None):
@@ -611,7 +612,7 @@ def run(args) -> int:
     if failed:
         log.warning("batch: %d of %d input(s) failed; their errors are in %s", failed, len(rows),
                     Path(args.output) / INDEX)
-    return 1 if failed else 0
+    return 2 if failed else 0
 
 
 def main(argv=None) -> int:

@@ -116,6 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
     _add_decompose_options(d)
     evaluate.add_parser(sub)
+    from .batch import add_parser as add_batch_parser  # batch uses this module's options
+
+    add_batch_parser(sub)
     return parser
 
 
@@ -169,7 +172,7 @@ def _warnings_held(quiet: bool):
 def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     """Write every output into `outdir`, atomically: all files go to a
     temporary folder first and are moved in at the end, summary.json last."""
-    from .export import part_colors, write_labels, write_ply, write_seg, write_summary
+    from .export import adjacent_parts, part_colors, write_labels, write_ply, write_seg, write_summary
     from .export.seg import polygon_labels
     from .export.state import save_state
     from .render import preview as render_preview
@@ -182,7 +185,8 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
         if dec.face_labels is not None:  # one label per face of the file, a quad's two triangles one
             write_seg(tmp / "faces.seg", polygon_labels(dec.face_labels, dec.shape.polygon_of))
             names.append("faces.seg")
-        write_ply(tmp / "parts.ply", dec.shape.points, dec.shape.faces, part_colors(dec.n_parts)[dec.labels])
+        colors = part_colors(dec.n_parts, adjacent_parts(dec.point_labels, dec.weights))  # as the preview's
+        write_ply(tmp / "parts.ply", dec.shape.points, dec.shape.faces, colors[dec.labels])
         names.append("parts.ply")
         save_state(tmp / "modes.npz", dec)
         names.append("modes.npz")
@@ -224,7 +228,7 @@ def _run_refine(args) -> int:
 
     import numpy as np
 
-    from .export import part_colors, write_labels, write_ply, write_seg
+    from .export import adjacent_parts, part_colors, write_labels, write_ply, write_seg
     from .export.seg import polygon_labels
     from .export.state import load_state, write_state
     from .pipeline import face_labels_from_vertices, refine_saved_part
@@ -250,7 +254,8 @@ def _run_refine(args) -> int:
             write_seg(tmp / "faces.seg", polygon_labels(face_labels_from_vertices(faces, labels),
                                                         state.get("polygon_of")))
             names.append("faces.seg")
-        write_ply(tmp / "parts.ply", state["input_points"], faces, part_colors(n_parts)[labels])
+        touching = adjacent_parts(point_labels, state["W"])  # the colours of parts.ply and the preview
+        write_ply(tmp / "parts.ply", state["input_points"], faces, part_colors(n_parts, touching)[labels])
         write_state(tmp / "modes.npz", {**state, "point_labels": point_labels})
         names += ["parts.ply", "modes.npz"]
         if (outdir / "skeleton.json").exists():  # the rig follows the new parts
@@ -259,7 +264,8 @@ def _run_refine(args) -> int:
             skin, skel = rig_saved(state, point_labels)
             names += write_rig_files(tmp, state["input_points"], faces, skel, skin)
         if not args.no_preview:
-            parts_preview(state["input_points"], faces, labels, tmp / "preview.png", title=summary.get("input", ""))
+            parts_preview(state["input_points"], faces, labels, tmp / "preview.png", title=summary.get("input", ""),
+                          adjacent=touching)
             names.append("preview.png")
         names.append("summary.json")
         summary["files"] = names
@@ -273,7 +279,7 @@ def _run_pose(args) -> int:
 
     import numpy as np
 
-    from .export import part_colors, write_ply
+    from .export import adjacent_parts, part_colors, write_ply
     from .export.state import load_state
     from .render import render_pose
     from .skinning import bone_transforms, parse_rotation, pose_vertices
@@ -308,7 +314,8 @@ def _run_pose(args) -> int:
         render_pose(tmp_png, posed, faces, labels, rest, skeleton=skel, transforms=transforms,
                     title=" ".join(args.rotate) or "rest pose")
         if tmp_ply is not None:
-            write_ply(tmp_ply, posed, faces, part_colors(int(labels.max()) + 1)[labels], double=True)
+            touching = adjacent_parts(state["point_labels"], state["W"])  # as parts.ply
+            write_ply(tmp_ply, posed, faces, part_colors(int(labels.max()) + 1, touching)[labels], double=True)
             os.replace(tmp_ply, args.mesh)
         os.replace(tmp_png, png)
     finally:
@@ -469,6 +476,10 @@ def main(argv=None) -> int:
     try:
         if args.command == "evaluate":
             return evaluate.run(args)
+        if args.command == "batch":
+            from .batch import run as run_batch
+
+            return run_batch(args)
         if args.command == "demo":
             src = resources.files("modalparts") / "data" / "cow.off"
             with resources.as_file(src) as path:

@@ -17,10 +17,10 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
 from .errors import InputError  # noqa: E402
-from .export.ply import part_colors  # noqa: E402
+from .export.ply import adjacent_parts, part_colors  # noqa: E402
 from .skinning import joint_tree  # noqa: E402
 
-__all__ = ["view_frame", "draw_shape", "preview", "parts_preview", "adjacent_parts", "render_pose", "draw_bones"]
+__all__ = ["view_frame", "draw_shape", "preview", "parts_preview", "render_pose", "draw_bones"]
 
 MAX_DRAWN_FACES = 60000
 #: an input with more faces, or a cloud with more points, is drawn in the preview from its analysis
@@ -188,11 +188,12 @@ def _rig_row(fig, spec, dec, frame, big):
     draw_shape(ax, pts, faces, largest, frame, title="largest weight per vertex (yellow 1, dark 0.5 or less: shared)")
 
 
-def parts_preview(points, faces, labels, path, *, title="") -> None:
-    """A picture of a labelling alone, from both sides (used after `refine`)."""
+def parts_preview(points, faces, labels, path, *, title="", adjacent=None) -> None:
+    """A picture of a labelling alone, from both sides (used after `refine`); `adjacent`: the
+    pairs of touching parts that deal the colours (:func:`modalparts.export.ply.part_colors`;
+    by default those of the faces)."""
     n = int(labels.max()) + 1
-    adjacent = None
-    if faces is not None and len(faces):
+    if adjacent is None and faces is not None and len(faces):
         e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
         adjacent = np.unique(np.sort(labels[e], axis=1), axis=0)
     colors = part_colors(n, adjacent)
@@ -202,16 +203,6 @@ def parts_preview(points, faces, labels, path, *, title="") -> None:
     _both_sides(fig, [gs[0, 0], gs[0, 1]], points, drawn, labels, colors, view_frame(points), f"{title}: {n} parts")
     fig.savefig(path)
     plt.close(fig)
-
-
-def adjacent_parts(labels: np.ndarray, graph) -> np.ndarray:
-    """The pairs of parts ``(P, 2)`` that a neighbourhood graph's edges join."""
-    import scipy.sparse as sp
-
-    g = sp.coo_matrix(graph)
-    a, b = labels[g.row], labels[g.col]
-    cross = (a != b) & (a >= 0) & (b >= 0)
-    return np.unique(np.sort(np.column_stack([a[cross], b[cross]]), axis=1), axis=0)
 
 
 def _both_sides(fig, specs, points, faces, labels, colors, frame, title) -> None:

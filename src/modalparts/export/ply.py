@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 from matplotlib import colormaps
 
-__all__ = ["part_colors", "write_ply"]
+__all__ = ["part_colors", "adjacent_parts", "write_ply"]
 
 
 def part_colors(n: int, adjacent: np.ndarray | None = None) -> np.ndarray:
@@ -21,6 +22,14 @@ def part_colors(n: int, adjacent: np.ndarray | None = None) -> np.ndarray:
     if adjacent is not None and len(adjacent) and n > 1:
         c = c[_contrasting(c, np.asarray(adjacent, np.int64).reshape(-1, 2), n)]
     return (c * 255).round().astype(np.uint8)
+
+
+def adjacent_parts(labels: np.ndarray, graph) -> np.ndarray:
+    """The pairs of parts ``(P, 2)`` that a neighbourhood graph's edges join."""
+    g = sp.coo_matrix(graph)
+    a, b = labels[g.row], labels[g.col]
+    cross = (a != b) & (a >= 0) & (b >= 0)
+    return np.unique(np.sort(np.column_stack([a[cross], b[cross]]), axis=1), axis=0)
 
 
 def _contrasting(palette: np.ndarray, adjacent: np.ndarray, n: int) -> np.ndarray:
