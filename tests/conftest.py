@@ -25,3 +25,8 @@ def chain4():
 
     p, f, lab = capsule_chain(4)
     return p, f, lab, decompose(Shape(p, f), n_parts=4, n_modes=60)
+
+
+def pytest_addoption(parser):
+    parser.addoption("--slow", action="store_true", default=False,
+                     help="run ten times as many random cases of the fuzzed corpus (tests/test_fuzz.py)")
