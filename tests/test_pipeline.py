@@ -152,6 +152,15 @@ def test_small_separate_pieces_are_one_part_each():
     assert len(dec.skeleton.parents) == 3 and (dec.skeleton.parents < 0).sum() == 1
 
 
+def test_a_shape_too_small_to_over_segment_is_one_part():
+    # 12 points: fewer than the merge's start needs; it said "`n_parts`=14 exceeds the 12 points"
+    import trimesh
+
+    ball = trimesh.creation.icosphere(subdivisions=0)
+    assert decompose(Shape(ball.vertices, ball.faces)).n_parts == 1
+    assert decompose(Shape(ball.vertices)).n_parts == 1
+
+
 def test_tiny_pieces_are_labelled_by_their_nearest_point():
     p, f, lab = capsule_chain(3)
     crumb = np.array([[0.0, 0.0, 2.0], [0.01, 0.0, 2.0], [0.0, 0.01, 2.0]])

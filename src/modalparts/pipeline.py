@@ -291,6 +291,10 @@ def decompose(
     groups = pieces(shape) if n_parts is None else [np.arange(len(shape.points))]
     if len(groups) > 1:
         return _by_piece(shape, groups, options, t_start)
+    if n_parts is None and initial_parts is None and len(shape.points) < SMALL_PIECE and count == "support":
+        # too few points for the over-segmentation the merge starts from: one part, as a small piece
+        log.info("input: %d points, fewer than %d: one part", len(shape.points), SMALL_PIECE)
+        return decompose(shape, **{**options, "n_parts": 1, "count": "knee"})
     seed = rng if isinstance(rng, (int, np.integer)) else None
     rng = np.random.default_rng(rng)
     timings = {}
@@ -423,9 +427,8 @@ def _by_piece(shape, groups: list, options: dict, t_start: float) -> Decompositi
         piece = Shape(shape.points[idx], faces, name=f"{shape.name}#{k + 1}")
         opts = {**options, "stiffness": None if stiffness is None else np.asarray(stiffness).ravel()[idx]}
         if len(idx) < SMALL_PIECE:
-            opts.update(n_parts=1, initial_parts=None, count="knee")
-        log.info("piece %d of %d: %d vertices%s", k + 1, len(groups), len(idx),
-                 ", one part" if opts["n_parts"] == 1 else "")
+            opts.update(initial_parts=None)  # one part (decompose's rule for a small shape)
+        log.info("piece %d of %d: %d vertices", k + 1, len(groups), len(idx))
         subs.append(decompose(piece, **opts))
     return _stitch(shape, groups, subs, t_start)
 
