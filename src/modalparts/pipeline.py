@@ -419,18 +419,23 @@ def _by_piece(shape, groups: list, options: dict, t_start: float) -> Decompositi
     subs = []
     stiffness = options["stiffness"]
     for k, idx in enumerate(groups):
-        keep = np.zeros(len(shape.points), bool)
-        keep[idx] = True
-        new = np.full(len(shape.points), -1, np.int64)
-        new[idx] = np.arange(len(idx))
-        faces = new[shape.faces[keep[shape.faces].all(axis=1)]]
-        piece = Shape(shape.points[idx], faces, name=f"{shape.name}#{k + 1}")
+        piece = Shape(shape.points[idx], _faces_within(shape.faces, idx, len(shape.points)),
+                      name=f"{shape.name}#{k + 1}")
         opts = {**options, "stiffness": None if stiffness is None else np.asarray(stiffness).ravel()[idx]}
         if len(idx) < SMALL_PIECE:
             opts.update(initial_parts=None)  # one part (decompose's rule for a small shape)
         log.info("piece %d of %d: %d vertices", k + 1, len(groups), len(idx))
         subs.append(decompose(piece, **opts))
     return _stitch(shape, groups, subs, t_start)
+
+
+def _faces_within(faces: np.ndarray, idx: np.ndarray, n: int) -> np.ndarray:
+    """The `faces` (over `n` vertices) whose corners are all in `idx`, renumbered to
+    positions in `idx`."""
+    new = np.full(n, -1, np.int64)
+    new[idx] = np.arange(len(idx))
+    f = new[faces]
+    return f[(f >= 0).all(axis=1)]
 
 
 def _offsets(sizes) -> np.ndarray:
@@ -676,10 +681,7 @@ def _piece_state(state: dict, k: int) -> tuple[dict, np.ndarray]:
     held = np.flatnonzero((state["vertex_map"] >= lo) & (state["vertex_map"] < hi))
     faces = state["input_faces"]
     if faces is not None:
-        new = np.full(len(state["input_points"]), -1, np.int64)
-        new[held] = np.arange(len(held))
-        faces = new[faces]
-        faces = faces[(faces >= 0).all(axis=1)]
+        faces = _faces_within(faces, held, len(state["input_points"]))
     pf = state.get("faces")
     if pf is not None:
         pf = pf[(pf >= lo).all(axis=1) & (pf < hi).all(axis=1)] - lo
