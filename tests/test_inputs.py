@@ -141,7 +141,7 @@ def test_draco_glb_is_decoded(tmp_path):
 
 
 def test_repeated_trimesh_warnings_come_once(caplog):
-    from modalparts.shape import _each_message_once
+    from modalparts.readers import _each_message_once
 
     logger = logging.getLogger("trimesh")
     with caplog.at_level(logging.WARNING, logger="trimesh"), _each_message_once(logger):
