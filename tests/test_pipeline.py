@@ -134,9 +134,8 @@ def test_disconnected_pieces_get_their_own_parts():
         assert np.array_equal(auto.skin_weights[piece][:, ids], alone.skin_weights)
         assert np.allclose(auto.skeleton.heads[ids], alone.skeleton.heads)
     sk = auto.skeleton
-    assert (sk.parents < 0).sum() == 1 and sk.parents[sk.root] == -1
     second_root = auto.pieces[0].n_parts + auto.pieces[1].skeleton.root
-    assert sk.parents[second_root] == sk.root  # the other piece hangs from the largest's root
+    assert sk.roots == (auto.pieces[0].skeleton.root, second_root)  # each piece its own root, no bone between
 
 
 def test_small_separate_pieces_are_one_part_each():
@@ -149,7 +148,7 @@ def test_small_separate_pieces_are_one_part_each():
     dec = decompose(Shape(p, f))
     assert dec.n_parts == 3 and len(dec.pieces) == 3
     assert all(len(np.unique(dec.labels[k * 42:(k + 1) * 42])) == 1 for k in range(3))
-    assert len(dec.skeleton.parents) == 3 and (dec.skeleton.parents < 0).sum() == 1
+    assert len(dec.skeleton.parents) == 3 and dec.skeleton.roots == (0, 1, 2)  # a root each
 
 
 def test_a_shape_too_small_to_over_segment_is_one_part():

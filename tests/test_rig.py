@@ -145,8 +145,10 @@ def test_skeleton_errors(chain):
     with pytest.raises(InputError, match="no joint belongs"):
         bone_transforms(sk, ["7:z:10"])
     j = [dict(x) for x in sk["joints"]]
-    with pytest.raises(InputError, match="exactly one joint with parent null"):
-        joint_tree({"joints": [dict(j[0]), dict(j[1], parent=None)]})
+    with pytest.raises(InputError, match="at least one joint with parent null"):
+        joint_tree({"joints": [dict(j[0], parent=1), dict(j[1], parent=0)]})
+    with pytest.raises(InputError, match="'root' is 1"):  # two roots (two pieces), but 1 is not one
+        joint_tree({"joints": [dict(j[0]), dict(j[1], parent=2), dict(j[2], parent=None)], "root": 1})
     with pytest.raises(InputError, match="cycle"):
         joint_tree({"joints": [j[0], dict(j[1], parent=2), dict(j[2], parent=1)]})
     with pytest.raises(InputError, match="parent must be null"):

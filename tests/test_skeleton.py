@@ -58,14 +58,14 @@ def test_star_skeleton_roots_at_the_body():
     assert (sk.parents[np.arange(5) != body] == body).all()
 
 
-def test_two_pieces_hang_from_one_root():
+def test_two_pieces_have_a_root_each():
     p, f, _ = capsule_chain(2)
     q = p + np.array([0.0, 5.0, 0.0])
     shape = Shape(np.vstack([p, q]), np.vstack([f, f + len(p)]))
     dec = decompose(shape, n_parts=4, n_modes=40)
     sk = dec.skeleton
-    assert (sk.parents < 0).sum() == 1
-    joint_tree(sk.as_dict())  # a single tree
+    assert (sk.parents < 0).sum() == 2 and sk.root == sk.roots[0]
+    assert joint_tree(sk.as_dict()).roots == sk.roots  # a forest: no bone from one piece to the other
 
 
 def test_rotating_a_bone_moves_its_limb_and_those_below_rigidly(chain4):

@@ -537,8 +537,9 @@ def _stitch_trees(subs: list, jo: np.ndarray) -> list | None:
 
 
 def _stitch_skeletons(skels: list, ids: list, J: int) -> Skeleton | None:
-    """The pieces' skeletons as one of `J` joints, piece k's joint j numbered
-    ``ids[k][j]``; every other piece's root is carried by the first's."""
+    """The pieces' skeletons as one forest of `J` joints, piece k's joint j
+    numbered ``ids[k][j]``: each piece keeps its own root and bones (no bone
+    across the empty space between pieces); the first piece's root is the main one."""
     if any(s is None for s in skels):
         return None
     parents = np.full(J, -1, np.int64)
@@ -546,14 +547,9 @@ def _stitch_skeletons(skels: list, ids: list, J: int) -> Skeleton | None:
     for s, m in zip(skels, ids, strict=True):
         parents[m] = np.where(s.parents >= 0, m[np.maximum(s.parents, 0)], -1)
         heads[m], tails[m], nodes[m] = s.heads, s.tails, s.nodes
-    root = int(ids[0][skels[0].root])
-    carried = [int(m[s.root]) for s, m in zip(skels[1:], ids[1:], strict=True)]
-    parents[carried] = root
-    bridges = np.array([[root, r] for r in carried], np.int64).reshape(-1, 2)
-    edges = [m[s.edges] for s, m in zip(skels, ids, strict=True)] + [bridges]
-    weights = [s.edge_weights for s in skels] + [np.full(len(carried), np.inf)]
-    return Skeleton(parents, root, heads, tails, nodes, np.concatenate(edges).astype(np.int64).reshape(-1, 2),
-                    np.concatenate(weights))
+    edges = np.concatenate([m[s.edges] for s, m in zip(skels, ids, strict=True)]).astype(np.int64).reshape(-1, 2)
+    return Skeleton(parents, int(ids[0][skels[0].root]), heads, tails, nodes, edges,
+                    np.concatenate([s.edge_weights for s in skels]).astype(np.float64))
 
 
 @dataclass(frozen=True)

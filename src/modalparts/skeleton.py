@@ -16,12 +16,14 @@ leaves the lightest heaviest branch, counting each part's points. That is the
 body of an animal or the torso of a character, where animators put the root,
 even when a head or a thigh is as large as the torso; on a chain it is the
 middle segment. Joint ``j``
-belongs to part ``j``: its head is where part ``j`` meets its parent (the root's
+belongs to part ``j``: its head is where part ``j`` meets its parent (a root's
 head is its node), its tail is its only child's head, its node when it has
 several children, or for a leaf the centre of its tip (the cap one joint
 radius deep at its far end, :func:`_tip_centres`).
-On a shape of several pieces, each piece's tree is hung from the root of the
-largest piece at its own node (a joint that only carries the piece along).
+A patch graph in several components (a shape of several pieces) is a forest:
+each component gets its own root, its mass centroid by the same rule, and no
+bone crosses the empty space between components; ``root`` is the largest
+component's (by points), ``roots`` lists them all.
 """
 
 from __future__ import annotations
@@ -41,8 +43,8 @@ class Skeleton:
 
     Attributes
     ----------
-    parents : (J,) int64   parent joint of each part's joint, -1 for the root
-    root : int
+    parents : (J,) int64   parent joint of each part's joint, -1 for a root (one per piece)
+    root : int   the main root: the largest piece's
     heads : (J, 3) float64   joint positions (where a part meets its parent)
     tails : (J, 3) float64   bone ends
     nodes : (J, 3) float64   kernel barycentres (the paper's MST nodes)
@@ -58,8 +60,14 @@ class Skeleton:
     edges: np.ndarray
     edge_weights: np.ndarray
 
+    @property
+    def roots(self) -> tuple:
+        """Every joint without a parent (one per piece), `root` first."""
+        return (int(self.root), *(int(r) for r in np.flatnonzero(self.parents < 0) if r != self.root))
+
     def as_dict(self, names=None) -> dict:
-        """The ``skeleton.json`` content: joints with name, position, parent, part and tail."""
+        """The ``skeleton.json`` content: joints with name, position, parent, part and tail, the main root and
+        every root."""
         J = len(self.parents)
         names = names or [f"part_{j}" for j in range(J)]
         joints = [
@@ -76,6 +84,7 @@ class Skeleton:
         return {
             "joints": joints,
             "root": int(self.root),
+            "roots": list(self.roots),
             "mst": [{"parts": [int(a), int(b)], "weight": float(w)}
                     for (a, b), w in zip(self.edges, self.edge_weights, strict=True)],
         }
@@ -174,15 +183,15 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
     T = csgraph.minimum_spanning_tree(G)
     T = (T + T.T).tocsr()
     joint_at = {(int(x), int(y)): bary[i] for i, (x, y) in enumerate(zip(ea, eb, strict=True))}
-    # root: the mass centroid of the largest piece's tree; other pieces hang from it
+    # roots: the mass centroid of each component's tree (a forest: one root per piece); the largest's is the main
     n_comp, comp = csgraph.connected_components(T, directed=False)
     main = np.bincount(comp, weights=size).argmax()
-    root = _tree_centroid(T, np.flatnonzero(comp == main)[0], size)
+    comp_roots = [_tree_centroid(T, int(np.flatnonzero(comp == c)[0]), size)
+                  for c in [main, *(c for c in range(n_comp) if c != main)]]
+    root = comp_roots[0]
     parents = np.full(J, -1, np.int64)
     heads = nodes.copy()
     order_all = []
-    comp_roots = [root] + [int(np.flatnonzero(comp == c)[np.argmax(size[comp == c])]) for c in range(n_comp)
-                           if c != comp[root]]
     for r in comp_roots:
         order, pred = csgraph.breadth_first_order(T, r, directed=False)
         order_all.extend(order.tolist())
@@ -190,8 +199,6 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
             p = int(pred[j])
             parents[j] = p
             heads[j] = joint_at[(min(p, j), max(p, j))]
-        if r != root:
-            parents[r] = root  # a piece carried by the root
     # tails
     children = [[] for _ in range(J)]
     for j in range(J):
@@ -208,5 +215,5 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
             tails[j] = heads[j] + np.array([0.0, 0.0, 1e-3 * (np.ptp(points, axis=0).max() or 1.0)])
     edges = np.array([[parents[j], j] for j in order_all if parents[j] >= 0], np.int64).reshape(-1, 2)
     wmap = {(int(x), int(y)): w for x, y, w in zip(ea, eb, ew, strict=True)}
-    edge_w = np.array([wmap.get((min(p, c), max(p, c)), np.inf) for p, c in edges])
+    edge_w = np.array([wmap[(min(p, c), max(p, c))] for p, c in edges], np.float64)
     return Skeleton(parents, root, heads, tails, nodes, edges, edge_w)

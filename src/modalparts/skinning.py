@@ -4,11 +4,13 @@ A skeleton is the plain dict written to ``skeleton.json``::
 
     {"joints": [{"name": str, "position": [x, y, z], "parent": int | None,
                  "part": int, "tail": [x, y, z]}, ...],
-     "root": int}
+     "root": int, "roots": [int, ...]}
 
 Joint ``j`` is the head of the bone of part ``joints[j]["part"]`` (where that
-part meets its parent part; for the root, the part's centre) and ``tail`` is
-the other end of that bone. Column ``j`` of a weight matrix belongs to joint
+part meets its parent part; for a root, the part's centre) and ``tail`` is
+the other end of that bone. A shape of several pieces has one root per piece
+(a forest): every joint without a parent is a root, ``root`` is the main one
+(the largest piece's) and ``roots`` lists them all, ``root`` first. Column ``j`` of a weight matrix belongs to joint
 ``j``. Joints may be listed in any order: parents need not come first.
 
 Every transform here is a ``(4, 4)`` matrix that maps rest-pose coordinates
@@ -45,11 +47,12 @@ class JointTree(NamedTuple):
 
     heads: np.ndarray  # (J, 3) float64, joint positions
     tails: np.ndarray  # (J, 3) float64, the far end of each joint's bone
-    parents: np.ndarray  # (J,) int64, -1 for the root
+    parents: np.ndarray  # (J,) int64, -1 for a root
     parts: np.ndarray  # (J,) int64, the part whose bone starts at the joint
-    order: np.ndarray  # (J,) int64, every joint after its parent (breadth first from the root)
+    order: np.ndarray  # (J,) int64, the roots, then breadth first: every joint after its parent
     names: list  # J unique names of letters, digits and underscores
-    root: int
+    root: int  # the main root
+    roots: tuple  # every joint without a parent, `root` first
 
 
 def _sanitize(name, j: int) -> str:
@@ -63,22 +66,24 @@ def joint_tree(skeleton) -> JointTree:
     Parameters
     ----------
     skeleton : dict
-        ``{"joints": [...], "root": int}`` as described in the module docstring.
+        ``{"joints": [...], "root": int}`` as described in the module docstring;
+        without ``root``, the first joint without a parent is the main root.
         A missing ``tail`` is put halfway along the direction from the parent
         (at the mean of the children for an inner joint).
 
     Returns
     -------
     JointTree
-        ``heads``, ``tails``, ``parents`` (-1 for the root), ``parts``,
+        ``heads``, ``tails``, ``parents`` (-1 for a root), ``parts``,
         ``order`` (parents before children), ``names`` (sanitized to
-        ``[0-9A-Za-z_]``, made unique by appending the joint index) and ``root``.
+        ``[0-9A-Za-z_]``, made unique by appending the joint index), ``root``
+        and ``roots``.
 
     Raises
     ------
     InputError
-        If a joint lacks a position, a parent index is out of range, there is
-        not exactly one root, ``root`` disagrees with it, or the parents form a cycle.
+        If a joint lacks a position, a parent index is out of range, no joint
+        is a root, ``root`` is not one, or the parents form a cycle.
 
     Examples
     --------
@@ -86,6 +91,9 @@ def joint_tree(skeleton) -> JointTree:
     ...                            {"name": "c", "position": [1, 0, 0], "parent": 0, "part": 1}], "root": 0})
     >>> t.names, t.parents.tolist(), t.tails[1].tolist()
     (['a_b', 'c'], [-1, 0], [1.5, 0.0, 0.0])
+    >>> joint_tree({"joints": [{"position": [0, 0, 0], "parent": None}, {"position": [5, 0, 0], "parent": None}],
+    ...             "root": 1}).roots
+    (1, 0)
     """
     if not isinstance(skeleton, dict) or not isinstance(skeleton.get("joints"), (list, tuple)):
         raise InputError(f"a skeleton must be a dict with a list under 'joints', got {type(skeleton).__name__}")
@@ -108,25 +116,27 @@ def joint_tree(skeleton) -> JointTree:
             raise InputError(f"joint {k}: parent must be null or another joint's index in [0, {J}), got {p!r}")
         else:
             parents[k] = p
-    roots = np.flatnonzero(parents < 0)
-    if len(roots) != 1:
-        raise InputError(f"a skeleton needs exactly one joint with parent null, got {len(roots)}: {roots.tolist()}")
-    root = int(roots[0])
-    if skeleton.get("root", root) != root:
-        raise InputError(f"skeleton 'root' is {skeleton['root']!r} but joint {root} is the one without a parent")
+    roots = np.flatnonzero(parents < 0).tolist()
+    if not roots:
+        raise InputError(f"a skeleton needs at least one joint with parent null, got none among {J}")
+    root = skeleton.get("root", roots[0])
+    if root not in roots or isinstance(root, bool):
+        raise InputError(f"skeleton 'root' is {root!r} but the joints without a parent are {roots}")
+    root = int(root)
+    roots = (root, *(r for r in roots if r != root))
     children = [[] for _ in range(J)]
     for k in np.flatnonzero(parents >= 0):
         children[parents[k]].append(int(k))
-    order, seen = [root], np.zeros(J, bool)
-    seen[root] = True
-    for k in order:  # breadth first; grows while iterating
+    order, seen = list(roots), np.zeros(J, bool)
+    seen[list(roots)] = True
+    for k in order:  # breadth first from every root; grows while iterating
         for c in children[k]:
             if not seen[c]:
                 seen[c] = True
                 order.append(c)
     if len(order) != J:
         lost = np.flatnonzero(~seen).tolist()
-        raise InputError(f"the joints' parents form a cycle: joints {lost} never reach the root")
+        raise InputError(f"the joints' parents form a cycle: joints {lost} never reach a root")
     try:
         parts = np.array([int(j.get("part", k)) for k, j in enumerate(joints)], np.int64)
     except (TypeError, ValueError) as exc:
@@ -144,7 +154,7 @@ def joint_tree(skeleton) -> JointTree:
     names = [_sanitize(j.get("name"), k) for k, j in enumerate(joints)]
     if len(set(names)) < J:
         names = [n if names.count(n) == 1 else f"{n}_{k}" for k, n in enumerate(names)]
-    return JointTree(heads, tails, parents, parts, np.array(order, np.int64), names, root)
+    return JointTree(heads, tails, parents, parts, np.array(order, np.int64), names, root, roots)
 
 
 def parse_rotation(text: str) -> tuple[int, np.ndarray, float]:
@@ -266,7 +276,7 @@ def bone_transforms(skeleton, rotations=()) -> np.ndarray:
             M[:3, 3] = h - R @ h  # T(h) R T(-h)
             local[j] = M @ local[j]
     world = local.copy()
-    for j in tree.order[1:]:
+    for j in tree.order[len(tree.roots):]:  # the roots come first
         world[j] = world[tree.parents[j]] @ local[j]
     return world
 

@@ -13,6 +13,11 @@ would move the skeleton to the origin; its rest armature is right). With
 ``root="origin"`` an extra ``ROOT origin`` at (0, 0, 0) carries the 6 channels
 and our root becomes its ``JOINT`` with ``OFFSET`` = its position, which every
 reader places the same way, at the price of a joint that has no weights.
+
+A skeleton of several roots (one per piece of a shape) is always written
+with that ``ROOT origin``, each piece's root a ``JOINT`` under it: a
+``HIERARCHY`` may hold several ``ROOT`` blocks, but many readers take only
+the first and would drop the other pieces.
 """
 
 from __future__ import annotations
@@ -42,13 +47,15 @@ def bvh_text(skeleton, *, frame_time: float = 1.0 / 30.0, root: str = "joint") -
         The ``Frame Time`` of the single frame.
     root : {"joint", "origin"}, default="joint"
         ``"joint"``: the skeleton's root joint is the BVH ``ROOT``;
-        ``"origin"``: an extra ``ROOT origin`` at (0, 0, 0) above it (see the module docstring).
+        ``"origin"``: an extra ``ROOT origin`` at (0, 0, 0) above it (see the module docstring),
+        which a skeleton of several roots always gets.
 
     Returns
     -------
     str
-        Joints are listed depth first from the root, children in the order of
-        their indices; the frame's channels follow that order.
+        Joints are listed depth first from the root (then from each other
+        root), children in the order of their indices; the frame's channels
+        follow that order.
     """
     if root not in ("joint", "origin"):
         raise InputError(f"`root` must be 'joint' or 'origin', got {root!r}")
@@ -58,6 +65,8 @@ def bvh_text(skeleton, *, frame_time: float = 1.0 / 30.0, root: str = "joint") -
     for j in range(J):
         if tree.parents[j] >= 0:
             children[tree.parents[j]].append(j)
+    if len(tree.roots) > 1:
+        root = "origin"  # one ROOT holds every piece (see the module docstring)
     lines = ["HIERARCHY"]
     n_joints = 0
     base = 0
@@ -66,7 +75,7 @@ def bvh_text(skeleton, *, frame_time: float = 1.0 / 30.0, root: str = "joint") -
         lines += [f"ROOT {name}", "{", "\tOFFSET 0 0 0", f"\tCHANNELS 6 Xposition Yposition Zposition {ROT_CHANNELS}"]
         n_joints, base = 1, 1
     # an explicit stack instead of recursion: a long chain must not hit the recursion limit
-    stack = [("open", tree.root, base)]
+    stack = [("open", r, base) for r in reversed(tree.roots)]
     while stack:
         op, j, depth = stack.pop()
         pad = "\t" * depth

@@ -8,9 +8,15 @@ Attributes"):
 - nodes 1..J: joint ``j`` as node ``j + 1``, in the skeleton's hierarchy, each
   with its translation relative to its parent (no rotation or scale), so the
   bind pose is the rest pose;
+- with several roots (a shape of several pieces), node J + 1: ``armature``, a
+  plain node at the origin (not a joint, no weights) whose children are the
+  roots, each with its own position: the joints of a skin must have a common
+  root node, and this one is it without a bone across the empty space
+  between pieces;
 - one skin: ``joints`` in the skeleton's joint order (so JOINTS_0 values are
-  joint indices), ``skeleton`` the root joint, ``inverseBindMatrices`` the
-  inverse of each joint's world bind matrix, ``T(-head_j)``, column-major;
+  joint indices), ``skeleton`` the root joint (the armature node with several
+  roots), ``inverseBindMatrices`` the inverse of each joint's world bind
+  matrix, ``T(-head_j)``, column-major;
 - one primitive: POSITION (with min/max), NORMAL (area-weighted vertex
   normals), JOINTS_0 (UNSIGNED_BYTE, UNSIGNED_SHORT past 256 joints) and
   WEIGHTS_0 (FLOAT): each vertex's four largest weights, renormalized so
@@ -155,7 +161,7 @@ def write_rig_glb(path, vertices, faces, skeleton, weights) -> None:
     ibm_acc = add(np.swapaxes(ibm, 1, 2).reshape(J, 16).astype(np.float32), g.FLOAT, g.MAT4, None)
 
     children = [[] for _ in range(J)]
-    for j in tree.order[1:]:
+    for j in tree.order[len(tree.roots):]:  # the roots come first
         children[tree.parents[j]].append(int(j) + 1)
     nodes = [g.Node(name="mesh", mesh=0, skin=0)]
     for j in range(J):
@@ -163,14 +169,18 @@ def write_rig_glb(path, vertices, faces, skeleton, weights) -> None:
         t = tree.heads[j] - (tree.heads[p] if p >= 0 else 0.0)
         nodes.append(g.Node(name=tree.names[j], translation=t.tolist(), children=children[j],
                             extras={"part": int(tree.parts[j])}))
+    top = tree.root + 1
+    if len(tree.roots) > 1:  # one root per piece: a plain node carries them all
+        top = len(nodes)
+        name = "armature" if "armature" not in tree.names else "armature_"
+        nodes.append(g.Node(name=name, children=[int(r) + 1 for r in tree.roots]))
     gltf = g.GLTF2(
         asset=g.Asset(version="2.0", generator="modalparts"),
         scene=0,
-        scenes=[g.Scene(nodes=[0, tree.root + 1])],
+        scenes=[g.Scene(nodes=[0, top])],
         nodes=nodes,
         meshes=[g.Mesh(name="shape", primitives=[prim])],
-        skins=[g.Skin(name="parts", joints=list(range(1, J + 1)), skeleton=tree.root + 1,
-                      inverseBindMatrices=ibm_acc)],
+        skins=[g.Skin(name="parts", joints=list(range(1, J + 1)), skeleton=top, inverseBindMatrices=ibm_acc)],
         accessors=accessors,
         bufferViews=views,
         buffers=[g.Buffer(byteLength=len(blob))],

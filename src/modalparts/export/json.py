@@ -53,6 +53,7 @@ def summary(dec, files=None) -> dict:
             "patch_groups": None if dec.boundary is None else [list(g) for g in dec.boundary["groups"]],
             "skeleton": None if dec.skeleton is None else {
                 "root": dec.skeleton.root,
+                "roots": dec.skeleton.roots,
                 "parents": dec.skeleton.parents,
                 "mst": dec.skeleton.edges,
             },

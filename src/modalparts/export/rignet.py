@@ -11,6 +11,11 @@ RigNet, Xu et al. 2020, reads and writes for its ModelsResource rigs):
 
 Names are sanitized to letters, digits and underscores (RigNet splits on
 white space).
+
+A skeleton of several roots (one per piece of a shape) gets a virtual root,
+``joints origin 0 0 0`` without weights, whose children are the pieces'
+roots: RigNet's reader builds its tree from the one ``root`` by the ``hier``
+lines and drops every joint it does not reach.
 """
 
 from __future__ import annotations
@@ -59,9 +64,16 @@ def rignet_text(skeleton, weights, *, min_weight: float = 1e-4, max_influences: 
     names = tree.names
     heads = np.round(tree.heads, 8) + 0.0  # + 0.0: no "-0.00000000"
     lines = [f"joints {names[j]} {heads[j, 0]:.8f} {heads[j, 1]:.8f} {heads[j, 2]:.8f}" for j in range(J)]
-    lines.append(f"root {names[tree.root]}")
+    hier = [f"hier {names[tree.parents[j]]} {names[j]}" for j in tree.order[len(tree.roots):]]
+    if len(tree.roots) > 1:  # one root per piece: a virtual root carries them (see the module docstring)
+        top = "origin" if "origin" not in names else "origin_"
+        lines.append(f"joints {top} 0.00000000 0.00000000 0.00000000")
+        hier = [f"hier {top} {names[r]}" for r in tree.roots] + hier
+    else:
+        top = names[tree.root]
+    lines.append(f"root {top}")
     lines += _skin_lines(np.asarray(names, dtype=object), order, ws, keep.sum(axis=1))
-    lines += [f"hier {names[tree.parents[j]]} {names[j]}" for j in tree.order[1:]]
+    lines += hier
     return "\n".join(lines) + "\n"
 
 
