@@ -177,8 +177,9 @@ def _rig_row(fig, spec, dec, frame, big):
         pts, faces, w, lab = shape.points, shape.faces, dec.skin_weights, dec.labels
     tree = joint_tree(dec.skeleton.as_dict())
     ax = fig.add_subplot(sub[0, 0])
+    roots = ", ".join(str(r) for r in tree.roots)
     draw_shape(ax, pts, faces, 0.55 + 0.45 * colors[lab], frame,
-               title=f"skeleton (Sec. 7.2): {len(tree.parents)} bones, root part {tree.root}")
+               title=f"skeleton (Sec. 7.2): {len(tree.parents)} bones, root part{'s' * (len(tree.roots) > 1)} {roots}")
     draw_bones(ax, tree, None, frame)
     ax = fig.add_subplot(sub[0, 1])
     draw_shape(ax, pts, faces, np.clip(w @ colors, 0, 1), frame, title="association weights (Sec. 7.1), blended")
