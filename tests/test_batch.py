@@ -16,7 +16,9 @@ import trimesh
 
 pytest.importorskip("distributed")
 
-from modalparts.batch import batch, expand_inputs, folder_names, is_complete, main  # noqa: E402
+from distributed.diagnostics.plugin import WorkerPlugin  # noqa: E402
+
+from modalparts.batch import batch, expand_inputs, folder_names, is_complete, local_client, main  # noqa: E402
 
 from shapes import capsule_chain  # noqa: E402
 
@@ -97,6 +99,7 @@ def test_local_cluster_bad_input_in_index(inputs, tmp_path, capsys):
             assert not folder.exists() or not (folder / "summary.json").exists()
     err = capsys.readouterr().err
     assert "[8/8]" in err and "7 done, 1 failed" in err and "remaining" in err and "Traceback" not in err
+    assert "left" in err  # the estimate of the time left (each task takes over a second)
 
 
 def test_api_returns_rows(reference, good):
@@ -244,3 +247,99 @@ def test_external_scheduler_worker_killed(good, tmp_path):
             if p.poll() is None:
                 p.kill()
             p.wait(10)
+
+
+class DieOn(WorkerPlugin):
+    """When its worker starts a task of the input named `stem`: writes the worker's address to a file in
+    `log`, then ends the process at once (``how="exit"``: os._exit, as the kernel's OOM killer would) or
+    takes memory until its nanny ends it (``how="memory"``; after 4 GB the task goes on, and fails on its input)."""
+
+    def __init__(self, stem, log, how="exit"):
+        self.prefix, self.log, self.how = f"modalparts-{stem}-", str(log), how
+
+    def setup(self, worker):
+        self.worker = worker
+
+    def transition(self, key, start, finish, **kwargs):
+        if finish != "executing" or not str(key).startswith(self.prefix):
+            return
+        Path(self.log, f"died-{os.getpid()}").write_text(self.worker.address)
+        if self.how == "exit":
+            os._exit(1)
+        hog = []
+        for _ in range(200):
+            hog.append(np.ones(2**21))  # 16 MB, touched
+            time.sleep(0.01)
+
+
+def test_worker_dying_twice_is_an_error_line(good, tmp_path, caplog):
+    """batch's own local cluster (local_client): a task whose worker dies is run once more on another worker;
+    when that one dies too, the input is an error line of one line and the other inputs complete."""
+    doomed = tmp_path / "in" / "doomed.obj"
+    doomed.parent.mkdir()
+    doomed.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")  # the smallest input: its task runs last
+    deaths = tmp_path / "deaths"
+    deaths.mkdir()
+    out = tmp_path / "out"
+    with local_client(jobs=2) as client:
+        client.register_plugin(DieOn("doomed", deaths), name="die-on-doomed")
+        with caplog.at_level(logging.INFO, logger="modalparts.batch"):
+            rows = batch([*map(str, good[:3]), str(doomed)], out, client=client, **OPTS)
+    assert [r["status"] for r in rows] == ["ok", "ok", "ok", "error"]
+    assert rows[3]["output"] == "doomed" and rows[3]["error"].startswith("its worker died 2 times")
+    assert "\n" not in rows[3]["error"]
+    # two deaths, on two different workers (a restarted worker has a new address)
+    died = [p.read_text() for p in deaths.iterdir()]
+    assert len(died) == 2 and len(set(died)) == 2
+    assert {r["output"]: r["status"] for r in read_index(out)} == {**{p.stem: "ok" for p in good[:3]},
+                                                                   "doomed": "error"}
+    assert all(is_complete(out / p.stem) for p in good[:3]) and not (out / "doomed" / "summary.json").exists()
+    assert "doomed: error: its worker died 2 times" in caplog.text and "3 done, 1 failed" in caplog.text
+
+
+def test_cli_local_cluster_memory_limit(good, tmp_path, monkeypatch, capsys):
+    """--jobs and --memory-limit make the local cluster (single-threaded workers, one BLAS thread, a dying
+    worker's task run once more); a worker over its memory limit is ended by its nanny, twice for the
+    same input, which is then an error line; the other input completes."""
+    import dask
+    import distributed
+
+    made = {}
+
+    class Recording(distributed.LocalCluster):
+        def __init__(self, **kw):
+            made.update(kw, config={k: dask.config.get(k) for k in ("distributed.scheduler.allowed-failures",
+                                                                   "distributed.nanny.pre-spawn-environ")})
+            super().__init__(**kw)
+            with distributed.Client(self) as c:
+                made["limits"] = [w["memory_limit"] for w in c.scheduler_info()["workers"].values()]
+                c.register_plugin(DieOn("hog", tmp_path, how="memory"), name="hog")
+
+    monkeypatch.setattr(distributed, "LocalCluster", Recording)
+    hog = tmp_path / "hog.obj"
+    hog.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    out = tmp_path / "out"
+    assert main(["batch", str(good[0]), str(hog), "-o", str(out), "--jobs", "2", "--memory-limit", "800MB",
+                 "--timeout", "300", *FAST]) == 2
+    assert made["n_workers"] == 2 and made["threads_per_worker"] == 1 and made["processes"]
+    assert made["memory_limit"] == 800e6 and made["limits"] == [800e6, 800e6]
+    assert made["config"]["distributed.scheduler.allowed-failures"] == 1
+    assert made["config"]["distributed.nanny.pre-spawn-environ"]["OPENBLAS_NUM_THREADS"] == 1
+    rows = {r["output"]: r for r in read_index(out)}
+    assert rows[good[0].stem]["status"] == "ok" and is_complete(out / good[0].stem)
+    assert rows["hog"]["status"] == "error" and rows["hog"]["error"].startswith("its worker died 2 times")
+    assert len(list(tmp_path.glob("died-*"))) == 2
+    err = capsys.readouterr().err
+    assert "1 done, 1 failed" in err and "Traceback" not in err
+
+
+def test_dashboard_address_is_printed(good, client, tmp_path, monkeypatch, caplog):
+    """The dashboard's address is logged when the scheduler serves one (this machine may lack bokeh:
+    the scheduler's answer is stubbed)."""
+    info = client.scheduler_info()
+    monkeypatch.setattr(type(client), "scheduler_info",
+                        lambda self, **kw: {**info, "services": {**info.get("services", {}), "dashboard": 8787}})
+    monkeypatch.setattr(type(client), "dashboard_link", property(lambda self: "http://127.0.0.1:8787/status"))
+    with caplog.at_level(logging.INFO, logger="modalparts.batch"):
+        assert batch([str(good[0])], tmp_path, client=client, **OPTS)[0]["status"] == "ok"
+    assert "Dask dashboard at http://127.0.0.1:8787/status" in caplog.text
