@@ -1,7 +1,8 @@
 """Robustness (the paper's Fig. 7 and more): perturb a model, decompose again, compare with the clean result.
 
     python benchmarks/robustness.py [--data ../shared/data] [--models horse 1 81 201] [--out /tmp/bench-out]
-                                    [--markdown PATH] [--perturbations NAME ...] [--seed 0] [--[no-]hierarchy] [--[no-]creases]
+                                    [--markdown PATH] [--perturbations NAME ...] [--seed 0] [--batch [--jobs N]]
+                                    [--[no-]hierarchy] [--[no-]creases]
 
 Models: ``horse`` (or any ``NAME`` with ``DATA/poses/NAME/1.obj``), a PSB id (``DATA/psb-dev/off/<id>.off``,
 scored against its human segmentations too) or a path to a mesh file. Default: the horse and PSB 1, 81, 201.
@@ -34,11 +35,17 @@ the table (model x perturbation: 1 - RI, parts clean/perturbed, seconds of the d
 point-cloud PSB table and the targets of issues 3 and 5; written: ``OUT/robustness_<model>.png`` (a
 Fig. 7 grid: every perturbed shape coloured by its parts, matched to the clean colours) and, with
 ``--markdown``, the same tables as Markdown.
+
+``--batch`` makes every clean and perturbed shape first, writes each to ``OUT/batch-inputs/`` (a mesh as an
+OFF file of 17 significant digits, a cloud as .npy: ``modalparts.load`` reads back the same arrays) and
+decomposes them all through ``modalparts.batch`` on a local Dask cluster of ``--jobs`` workers (results in
+``OUT/batch/<model>-<perturbation>/``), then scores them as without it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import shlex
@@ -294,28 +301,105 @@ def psb_score(face_labels: np.ndarray, humans: list) -> float:
 
 
 OPTIONS: dict = {}  # decompose's options given on the command line (the others take decompose's defaults)
+FIXED = {"rng": 0, "refine": True, "rigging": False}  # the benchmark's own
 
 
 def decompose(shape: mp.Shape):
     t = time.perf_counter()
-    dec = mp.decompose(shape, rng=0, refine=True, rigging=False, **OPTIONS)
+    dec = mp.decompose(shape, **FIXED, **OPTIONS)
     return dec, time.perf_counter() - t
 
 
-def run_model(model: Model, names: list[str], seed: int) -> tuple[list[Row], dict | None]:
+@dataclass
+class Batched:
+    """A decomposition run through ``modalparts.batch``, read back from its folder: what the scores and the
+    pictures use of a ``Decomposition`` (`shape` is the one written)."""
+
+    shape: mp.Shape
+    labels: np.ndarray
+    face_labels: np.ndarray | None
+    n_parts: int
+    seconds: float  # the summary's decompose total
+
+
+def write_input(shape: mp.Shape, path: Path) -> Path:
+    """`shape` written to `path` (its suffix replaced) so that ``modalparts.load`` reads back the same arrays:
+    a mesh as OFF with 17 significant digits, a cloud as .npy."""
+    if shape.faces is None:
+        path = path.with_name(path.name + ".npy")
+        np.save(path, shape.points)
+        return path
+    path = path.with_name(path.name + ".off")
+    with open(path, "w") as fh:
+        fh.write(f"OFF\n{len(shape.points)} {len(shape.faces)} 0\n")
+        np.savetxt(fh, shape.points, fmt="%.17g")
+        np.savetxt(fh, np.column_stack([np.full(len(shape.faces), 3), shape.faces]), fmt="%d")
+    return path
+
+
+def batch_decompose(client, shapes: dict[str, mp.Shape], out: Path, **options) -> dict[str, Batched]:
+    """Decompose `shapes` (name -> shape) through ``modalparts.batch`` on the Dask `client`, with `options`
+    (decompose's keywords): each shape written to ``<out>-inputs/<name>.off|.npy``, its result to
+    ``out/<name>/``. Exits with the errors if any input failed."""
+    from modalparts.batch import batch
+
+    inputs = out.with_name(out.name + "-inputs")
+    inputs.mkdir(parents=True, exist_ok=True)
+    paths = [write_input(shape, inputs / name) for name, shape in shapes.items()]
+    rows = batch([str(p) for p in paths], out, client=client, preview=False, **options)
+    failed = [f"{name}: {r['error']}" for name, r in zip(shapes, rows, strict=True) if r["status"] != "ok"]
+    if failed:
+        raise SystemExit("the batch failed on " + "; ".join(failed))
+    done = {}
+    for (name, shape), row in zip(shapes.items(), rows, strict=True):
+        folder = out / row["output"]
+        seg = folder / "faces.seg"
+        done[name] = Batched(shape, np.loadtxt(folder / "labels.txt", dtype=np.int64, ndmin=1),
+                             np.loadtxt(seg, dtype=np.int64, ndmin=1) if seg.exists() else None, int(row["parts"]),
+                             json.loads((folder / "summary.json").read_text())["timings"]["total"])
+    return done
+
+
+def perturb(model: Model, names: list[str], seed: int) -> list[tuple[str, Perturbed]]:
+    """The perturbed shapes of `model` (those that apply), each seeded by `seed` and its name."""
+    made = []
+    for name in names:
+        p = MAKERS[name](model, np.random.default_rng([seed, PERTURBATIONS.index(name)]))
+        if p is None:
+            say(f"[{model.name}] {name}: not applicable, skipped")
+        else:
+            made.append((name, p))
+    return made
+
+
+def decompose_batch(models: list[Model], made: dict[str, list], out: Path, jobs: int) -> dict[str, dict]:
+    """Every clean and perturbed shape of `models` through ``modalparts.batch`` on a local cluster of `jobs`
+    workers: model name -> {"clean" or a perturbation: (decomposition, seconds)}."""
+    from modalparts.batch import local_client
+
+    shapes = {}
+    for m in models:
+        shapes[f"{m.name}-clean"] = m.shape
+        shapes.update({f"{m.name}-{name}": p.shape for name, p in made[m.name]})
+    say(f"batch: {len(shapes)} decompositions on {jobs} worker(s) ...")
+    with local_client(jobs) as client:
+        done = batch_decompose(client, shapes, out, **FIXED, **OPTIONS)
+    return {m.name: {name: (done[f"{m.name}-{name}"], done[f"{m.name}-{name}"].seconds)
+                     for name in ["clean", *(n for n, _ in made[m.name])]} for m in models}
+
+
+def run_model(model: Model, made: list[tuple[str, Perturbed]],
+              decomposed: dict | None = None) -> tuple[list[Row], dict | None]:
+    """Score the perturbed shapes `made` of `model` against its clean result. `decomposed`: "clean" and each
+    perturbation's name -> (decomposition, seconds), made beforehand (``--batch``); else decomposed here."""
     say(f"[{model.name}] clean: {len(model.shape.points)} vertices ...")
-    clean, secs = decompose(model.shape)
+    clean, secs = decomposed["clean"] if decomposed else decompose(model.shape)
     rows = [Row(model.name, "clean", float("nan"), len(model.shape.points), clean.n_parts, clean.n_parts, secs,
                 f"{len(model.shape.points)} vertices", clean, clean.labels, np.arange(len(model.shape.points)))]
     psb = None
-    for name in names:
-        rng = np.random.default_rng([seed, PERTURBATIONS.index(name)])
-        p = MAKERS[name](model, rng)
-        if p is None:
-            say(f"[{model.name}] {name}: not applicable, skipped")
-            continue
+    for name, p in made:
         say(f"[{model.name}] {name}: {p.note} ...")
-        dec, secs = decompose(p.shape)
+        dec, secs = decomposed[name] if decomposed else decompose(p.shape)
         idx, lab = carry(model, p, dec.labels)
         score = rand_distance(clean.labels[idx], lab)
         rows.append(Row(model.name, name, score, len(idx), clean.n_parts, dec.n_parts, secs, p.note, dec, lab, idx))
@@ -413,6 +497,10 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench-out"))
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--batch", action="store_true",
+                    help="decompose every shape through modalparts.batch on a local Dask cluster of --jobs workers")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                    help="with --batch: worker processes (default: the cores)")
     add_flags(ap)
     args = ap.parse_args(argv)
     OPTIONS.update(given(args))
@@ -420,9 +508,11 @@ def main(argv=None) -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     all_rows, psb, pictures = [], [], []
-    for token in tokens:
-        model = load_model(args.data, token)
-        rows, p = run_model(model, args.perturbations, args.seed)
+    models = [load_model(args.data, token) for token in tokens]
+    made = {m.name: perturb(m, args.perturbations, args.seed) for m in models}
+    decomposed = decompose_batch(models, made, args.out / "batch", args.jobs) if args.batch else {}
+    for model in models:
+        rows, p = run_model(model, made[model.name], decomposed.get(model.name))
         all_rows += rows
         if p:
             psb.append(p)
