@@ -346,3 +346,15 @@ def test_a_scene_of_many_small_meshes_under_transformed_nodes(tmp_path):
     assert labels.shape == (n,) and labels.min() >= 0
     assert summary["n_parts"] >= 3  # at least one part per large piece
     assert np.load(out / "weights.npy").shape == (n, summary["n_parts"])
+
+
+def test_the_up_axis_is_the_formats(tmp_path):
+    # glTF defines +Y as up; OBJ, OFF, PLY and STL define none, and none is guessed
+    box = trimesh.creation.box(extents=[1.0, 2.0, 3.0]).subdivide()  # 26 vertices
+    for suffix, up in ((".glb", [0.0, 1.0, 0.0]), (".gltf", [0.0, 1.0, 0.0]), (".obj", None), (".off", None),
+                       (".ply", None), (".stl", None)):
+        path = tmp_path / f"box{suffix}"
+        box.export(path)
+        shape = load(path)
+        assert (shape.up is None) if up is None else np.array_equal(shape.up, up), suffix
+        assert np.allclose(np.ptp(shape.points, axis=0), [1.0, 2.0, 3.0]), suffix  # coordinates as written

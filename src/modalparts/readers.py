@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["read", "MESH_FORMATS", "POINT_FORMATS"]
+__all__ = ["read", "up_axis", "MESH_FORMATS", "POINT_FORMATS"]
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +81,24 @@ def read(path: Path):
         if not msg or not isinstance(exc, (ValueError, OSError)):  # a slip on bad data: "'POSITION'" says little
             msg = f"malformed or unsupported content ({type(exc).__name__}{': ' * bool(msg)}{msg})"
         raise InputError(f"cannot read {path.name}: {msg}") from None
+
+
+#: the up axis of the formats that define one: glTF 2.0's is +Y ("glTF defines +Y as up"); OBJ, OFF,
+#: PLY and STL have no standard one (files of each are Y-up and Z-up alike) and none is guessed
+UP_AXES = {".gltf": (0.0, 1.0, 0.0), ".glb": (0.0, 1.0, 0.0)}
+
+
+def up_axis(path) -> np.ndarray | None:
+    """The up axis ``(3,) float64`` of `path`'s format, where the format defines one
+    (glTF/GLB: +Y, which trimesh keeps as the file has it), else None.
+
+    Examples
+    --------
+    >>> up_axis("robot.glb").tolist(), up_axis("robot.obj")
+    ([0.0, 1.0, 0.0], None)
+    """
+    up = UP_AXES.get(Path(path).suffix.lower())
+    return None if up is None else np.array(up)
 
 
 def _read(path: Path, suffix: str):

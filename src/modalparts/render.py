@@ -3,7 +3,9 @@
 ``preview.png``: the parts, the local rigidity of Fig. 3, the error curve
 and its knee score of Fig. 4, and a few modes of Fig. 2 (the shape displaced
 along the mode, coloured by the displacement's magnitude). Views are
-orthographic along the shape's thinnest principal axis.
+orthographic (:func:`view_frame`): with the file's up axis (glTF's +Y) drawn
+upwards and the front seeing the most surface, else along the shape's
+thinnest principal axis.
 """
 
 from __future__ import annotations
@@ -29,9 +31,55 @@ PREVIEW_FACES = 20000
 PREVIEW_POINTS = 50000
 
 
-def view_frame(points: np.ndarray) -> np.ndarray:
-    """Rows: screen-x, screen-y and depth axes (principal axes, signs fixed)."""
-    q = points - points.mean(axis=0)
+def view_frame(points: np.ndarray, up=None, *, faces: np.ndarray | None = None) -> np.ndarray:
+    """The frame of the "front" view (the "back" one is it turned about screen-y).
+
+    Without `up`: the points' principal axes, the longest across the screen
+    and the thinnest the depth, signs fixed by the world axes. With `up` (the
+    file's up axis, :attr:`modalparts.Shape.up`): screen-y is `up`, and the
+    depth is the one of the two horizontal principal axes of the points that
+    the most surface faces (the larger ``sum_f area_f max(0, n_f . d)`` over
+    both signs; without `faces` the one of least spread: the widest
+    silhouette), turned to the side more surface faces (:func:`_front`).
+
+    Parameters
+    ----------
+    points : (N, 3) float
+    up : (3,) float or None, default=None
+    faces : (F, 3) int or None, default=None
+        Triangles of `points`, oriented outwards; used only with `up`.
+
+    Returns
+    -------
+    (3, 3) float64
+        Rows: screen-x, screen-y and depth (towards the viewer), right-handed.
+
+    Examples
+    --------
+    >>> box = np.array([[x, y, z] for x in (0, 4) for y in (0, 9) for z in (0, 1)], float)
+    >>> view_frame(box, up=(0, 1, 0)).round(6).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    """
+    q = np.asarray(points, np.float64)
+    q = q - q.mean(axis=0)
+    if up is None:
+        return _principal_frame(q)
+    u = np.asarray(up, np.float64) / np.linalg.norm(up)
+    # a basis (h1, h2) of the horizontal plane: h1 the world axis after up's largest component (+Z for +Y up)
+    ref = np.roll(np.eye(3)[np.argmax(np.abs(u))], 1)
+    h1 = ref - (ref @ u) * u
+    h1 /= np.linalg.norm(h1)
+    h2 = np.cross(u, h1)
+    flat = q[:: max(1, len(q) // 20000)] @ np.stack([h1, h2]).T
+    _, vec = np.linalg.eigh(flat.T @ flat)  # ascending spread
+    axes = vec.T @ np.stack([h1, h2])  # (2, 3): the least spread axis first
+    depth = _front(np.asarray(points, np.float64), faces, axes, h1, h2)
+    return np.stack([np.cross(u, depth), u, depth])
+
+
+def _principal_frame(q: np.ndarray) -> np.ndarray:
+    """The view of a shape without an up axis: rows e1, e2 (the two largest
+    principal axes of the centred points `q`) and their cross product."""
     _, _, vt = np.linalg.svd(q[:: max(1, len(q) // 20000)], full_matrices=False)
     e1, e2 = vt[0], vt[1]
     if e2 @ np.array([0.0, 1.0, 0.0]) < 0 and abs(e2[1]) >= abs(e2[2]):
@@ -41,6 +89,30 @@ def view_frame(points: np.ndarray) -> np.ndarray:
     if e1 @ np.array([1.0, 0.0, 0.0]) < 0:
         e1 = -e1
     return np.stack([e1, e2, np.cross(e1, e2)])
+
+
+def _front(points, faces, axes, h1, h2) -> np.ndarray:
+    """The view direction (towards the viewer) among ``±axes[0], ±axes[1]``
+    (horizontal, the least spread first): the axis facing the most surface,
+    and its sign to the side facing more of it (by more than 1%: a closed
+    surface faces both alike). Ties go to the first axis, and the sign to
+    positive along h1, then h2 (+Z first for +Y up: glTF's front)."""
+    d = axes.copy()
+    if faces is not None and len(faces):
+        f = np.asarray(faces, np.int64)
+        fn = np.cross(points[f[:, 1]] - points[f[:, 0]], points[f[:, 2]] - points[f[:, 0]])  # 2 area n
+        along = fn @ d.T  # (F, 2)
+        facing = np.stack([np.maximum(along, 0).sum(axis=0), np.maximum(-along, 0).sum(axis=0)])  # (+, -) x axis
+        best = facing.max(axis=0)
+        k = 1 if best[1] > best[0] * (1 + 1e-9) else 0
+        plus, minus = facing[:, k]
+        if max(plus, minus) > 1.01 * min(plus, minus):
+            return d[k] if plus > minus else -d[k]
+    else:
+        k = 0
+    c = np.array([d[k] @ h1, d[k] @ h2])
+    sign = np.sign(c[0]) if abs(c[0]) > 1e-9 else np.sign(c[1])
+    return d[k] * (sign or 1.0)
 
 
 def draw_shape(ax, points, faces, colors, frame, *, title=None, point_size=None):
@@ -81,7 +153,8 @@ def _scalar_colors(v, cmap="viridis"):
 def preview(dec, path, *, n_show_modes: int = 4) -> None:
     """Write the preview PNG of a :class:`~modalparts.Decomposition`."""
     shape, prep = dec.shape, dec.prepared
-    frame = view_frame(prep.points)
+    # without an up axis the analysis points' frame (as before); with one the input's oriented faces pick the front
+    frame = view_frame(prep.points) if shape.up is None else view_frame(shape.points, shape.up, faces=shape.faces)
     rows = 2 + (dec.boundary is not None) + (dec.skeleton is not None)
     fig = plt.figure(figsize=(16, 9 + 4 * (rows - 2)), dpi=100)
     # fixed margins: matplotlib's tight layout measures every title and tick first (a third of the time)
@@ -189,10 +262,10 @@ def _rig_row(fig, spec, dec, frame, big):
     draw_shape(ax, pts, faces, largest, frame, title="largest weight per vertex (yellow 1, dark 0.5 or less: shared)")
 
 
-def parts_preview(points, faces, labels, path, *, title="", adjacent=None) -> None:
+def parts_preview(points, faces, labels, path, *, title="", adjacent=None, up=None) -> None:
     """A picture of a labelling alone, from both sides (used after `refine`); `adjacent`: the
     pairs of touching parts that deal the colours (:func:`modalparts.export.ply.part_colors`;
-    by default those of the faces)."""
+    by default those of the faces); `up`: the file's up axis (:func:`view_frame`)."""
     n = int(labels.max()) + 1
     if adjacent is None and faces is not None and len(faces):
         e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
@@ -201,7 +274,8 @@ def parts_preview(points, faces, labels, path, *, title="", adjacent=None) -> No
     drawn = faces if faces is not None and len(faces) <= MAX_DRAWN_FACES else None
     fig = plt.figure(figsize=(14, 6), dpi=100)
     gs = fig.add_gridspec(1, 2, left=0.01, right=0.99, bottom=0.01, top=0.93, wspace=0.05)
-    _both_sides(fig, [gs[0, 0], gs[0, 1]], points, drawn, labels, colors, view_frame(points), f"{title}: {n} parts")
+    frame = view_frame(points, up, faces=faces)
+    _both_sides(fig, [gs[0, 0], gs[0, 1]], points, drawn, labels, colors, frame, f"{title}: {n} parts")
     fig.savefig(path)
     plt.close(fig)
 
@@ -255,7 +329,7 @@ def _visible_labels(points, faces, labels, frame, *, pixels: int = 200) -> np.nd
 
 
 def render_pose(path, vertices, faces, labels, rest_vertices=None, *, skeleton=None, transforms=None,
-                title: str = "") -> None:
+                title: str = "", up=None) -> None:
     """Write a PNG of a posed shape, parts coloured, beside its rest pose.
 
     Parameters
@@ -277,6 +351,8 @@ def render_pose(path, vertices, faces, labels, rest_vertices=None, *, skeleton=N
         The joints' transforms of the pose; identity when None.
     title : str, default=""
         Prefix of the panels' titles.
+    up : (3,) float or None, default=None
+        The file's up axis, drawn upwards (:func:`view_frame`).
     """
     V = np.asarray(vertices, dtype=np.float64)
     lab = np.asarray(labels, dtype=np.int64)
@@ -288,7 +364,7 @@ def render_pose(path, vertices, faces, labels, rest_vertices=None, *, skeleton=N
     panels = [(V, "posed", transforms)]
     if rest_vertices is not None:
         panels.insert(0, (np.asarray(rest_vertices, dtype=np.float64), "rest", None))
-    frame = view_frame(panels[0][0])
+    frame = view_frame(panels[0][0], up, faces=faces)
     tree = joint_tree(skeleton) if skeleton is not None else None
     fig, axes = plt.subplots(1, len(panels), figsize=(7 * len(panels), 6.5), dpi=100, squeeze=False)
     for ax, (pts, side, A) in zip(axes[0], panels, strict=True):

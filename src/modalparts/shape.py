@@ -18,7 +18,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from .errors import InputError, check_int
-from .readers import MESH_FORMATS, POINT_FORMATS, read
+from .readers import MESH_FORMATS, POINT_FORMATS, read, up_axis
 
 __all__ = [
     "Shape",
@@ -58,18 +58,24 @@ class Shape:
         file has faces of more than three vertices (the loader splits them into
         triangles); every number ``0..P-1`` has a triangle. ``None`` when each
         triangle is a face of the file. Per-face outputs (``faces.seg``) follow it.
+    up : (3,) float64 or None
+        The file's up axis, a unit vector, where its format defines one (glTF:
+        +Y); ``None`` when it does not (OBJ, OFF, PLY, STL, point files). The
+        pictures draw it upwards.
     """
 
     points: np.ndarray
     faces: np.ndarray | None = None
     name: str = "shape"
     polygon_of: np.ndarray | None = None
+    up: np.ndarray | None = None
 
     def __post_init__(self):
         points, faces = _validate(self.points, self.faces)
         object.__setattr__(self, "points", points)
         object.__setattr__(self, "faces", faces)
         object.__setattr__(self, "polygon_of", _check_polygon_of(self.polygon_of, faces))
+        object.__setattr__(self, "up", _check_up(self.up))
 
     @property
     def is_mesh(self) -> bool:
@@ -146,6 +152,20 @@ def _check_polygon_of(polygon_of, faces):
     return polygon_of
 
 
+def _check_up(up):
+    """`up` as a unit ``(3,)`` float64, or None."""
+    if up is None:
+        return None
+    try:
+        up = np.asarray(up, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"`up` must be numeric, got {exc}") from None
+    length = np.linalg.norm(up) if up.shape == (3,) else np.nan
+    if not (np.isfinite(length) and length > 0):
+        raise InputError(f"`up` should be a non-zero finite 3-vector, got {up.tolist()!r}")
+    return up / length
+
+
 def as_shape(obj) -> Shape:
     """Return `obj` as a :class:`Shape` (a Shape, a path, or an (N, 3) array)."""
     if isinstance(obj, Shape):
@@ -163,6 +183,7 @@ def load(path) -> Shape:
     their vertices hold them, Draco-compressed ones with DracoPy). OBJ, OFF
     and PLY keep the vertices in file order and each polygon's triangles are
     known (:attr:`Shape.polygon_of`); STL and glTF are read through trimesh.
+    A glTF's up axis, +Y, is :attr:`Shape.up`; the other formats have none.
     Point clouds: PLY without faces, XYZ / PTS / TXT text (the first three
     columns of each row), NPY ``(N, 3)``. The readers are in
     :mod:`modalparts.readers`.
@@ -183,7 +204,7 @@ def load(path) -> Shape:
     """
     path = Path(path)
     points, faces, polygon_of = read(path)
-    return Shape(points, faces, name=path.stem, polygon_of=polygon_of)
+    return Shape(points, faces, name=path.stem, polygon_of=polygon_of, up=up_axis(path))
 
 
 def mesh_edges(faces: np.ndarray, *, return_counts: bool = False):
