@@ -108,9 +108,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-preview", action="store_true", help="skip preview.png")
     q = sub.add_parser("pose", help="pose an earlier result's rig by linear blend skinning and render it")
     q.add_argument("outdir", help="a folder written by 'modalparts decompose' (with its rig)")
-    q.add_argument("--rotate", action="append", default=[], metavar="PART:AXIS:DEGREES",
-                   help="turn a part's bone (and the parts below it) about its joint; AXIS is x, y, z or a,b,c; "
-                        "repeatable")
+    how = q.add_mutually_exclusive_group()
+    how.add_argument("--rotate", action="append", default=[], metavar="PART:AXIS:DEGREES",
+                     help="turn a part's bone (and the parts below it) about its joint; AXIS is x, y, z or a,b,c; "
+                          "repeatable")
+    how.add_argument("--from", dest="from_mesh", metavar="POSED_MESH",
+                     help="fit the rig's bone transforms to a posed mesh of the same connectivity (vertex i the same "
+                          "point as the input's vertex i); writes the posed rig as a glb with the pose as an "
+                          "animation frame (--glb) and the picture coloured by the error per vertex")
+    q.add_argument("--glb", metavar="GLB", help="with --from: the posed rig to write (default OUTDIR/posed.glb)")
     q.add_argument("-o", "--output", metavar="PNG", help="picture to write (default OUTDIR/posed.png)")
     q.add_argument("--mesh", metavar="PLY", help="also write the posed shape as PLY (float64 coordinates)")
     d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
@@ -282,7 +288,7 @@ def _run_pose(args) -> int:
     from .export import adjacent_parts, part_colors, write_ply
     from .export.state import load_state
     from .render import render_pose
-    from .skinning import bone_transforms, parse_rotation, pose_vertices
+    from .skinning import bone_transforms, fit_skinned_transforms, parse_rotation, pose_vertices
 
     outdir = Path(args.outdir)
     need = [outdir / n for n in ("skeleton.json", "weights.npy", "modes.npz", "labels.txt")]
@@ -302,28 +308,84 @@ def _run_pose(args) -> int:
     if weights.shape != (len(rest), n_joints) or labels.shape != (len(rest),):
         raise InputError(f"{outdir}: weights.npy {weights.shape} / labels.txt do not match the "
                          f"{len(rest)} vertices and {n_joints} joints; decompose again")
-    transforms = bone_transforms(skel, rotations)
-    posed = pose_vertices(rest, weights, transforms)
+    if args.glb and not args.from_mesh:
+        raise InputError("--glb writes the rig fitted by --from POSED_MESH; give --from too")
+    error = None
+    if args.from_mesh:
+        target = _read_posed(Path(args.from_mesh), len(rest))
+        transforms = fit_skinned_transforms(rest, target, weights)
+        posed = pose_vertices(rest, weights, transforms)
+        diag = float(np.linalg.norm(np.ptp(rest, axis=0))) or 1.0
+        error = np.linalg.norm(posed - target, axis=1) / diag
+    else:
+        transforms = bone_transforms(skel, rotations)
+        posed = pose_vertices(rest, weights, transforms)
     png = Path(args.output) if args.output else outdir / "posed.png"
-    for target in [png] + ([Path(args.mesh)] if args.mesh else []):
+    glb = (Path(args.glb) if args.glb else outdir / "posed.glb") if error is not None else None
+    targets = [png] + ([Path(args.mesh)] if args.mesh else []) + ([glb] if glb else [])
+    for target in targets:
         if not target.parent.is_dir():
             raise InputError(f"cannot write {target}: no folder {target.parent}")
-    # both files are written beside their targets and renamed once both exist
-    tmp_png, tmp_ply = _temp_beside(png), _temp_beside(Path(args.mesh)) if args.mesh else None
+    # every file is written beside its target and renamed once all exist
+    tmps = [_temp_beside(t) for t in targets]
+    tmp_png = tmps[0]
     try:
-        render_pose(tmp_png, posed, faces, labels, rest, skeleton=skel, transforms=transforms,
-                    title=" ".join(args.rotate) or "rest pose")
-        if tmp_ply is not None:
+        if error is None:
+            render_pose(tmp_png, posed, faces, labels, rest, skeleton=skel, transforms=transforms,
+                        title=" ".join(args.rotate) or "rest pose")
+        else:
+            _error_picture(tmp_png, posed, faces, error, title=f"fitted to {Path(args.from_mesh).name}")
+        if args.mesh:
             touching = adjacent_parts(state["point_labels"], state["W"])  # as parts.ply
-            write_ply(tmp_ply, posed, faces, part_colors(int(labels.max()) + 1, touching)[labels], double=True)
-            os.replace(tmp_ply, args.mesh)
-        os.replace(tmp_png, png)
+            write_ply(tmps[1], posed, faces, part_colors(int(labels.max()) + 1, touching)[labels], double=True)
+        if glb:
+            from .export.gltf import write_rig_glb
+
+            write_rig_glb(tmps[-1], rest, faces, skel, weights, pose=transforms)
+        for tmp, target in zip(tmps, targets, strict=True):
+            os.replace(tmp, target)
     finally:
-        for t in (tmp_png, tmp_ply):
-            if t is not None and t.exists():
+        for t in tmps:
+            if t.exists():
                 t.unlink()
-    log.info("posed %d vertices with %d rotation(s); wrote %s", len(rest), len(rotations), png)
+    if error is not None:
+        sys.stdout.write(f"error of the fitted rig: mean {100 * error.mean():.4f}%, max {100 * error.max():.4f}% "
+                         f"of the bounding-box diagonal ({len(rest)} vertices, {n_joints} joints)\n")
+        log.info("fitted %d joints to %s; wrote %s, %s", n_joints, args.from_mesh, glb, png)
+    else:
+        log.info("posed %d vertices with %d rotation(s); wrote %s", len(rest), len(rotations), png)
     return 0
+
+
+def _read_posed(path: Path, n: int):
+    """The points of a posed mesh for ``pose --from``: read like an input, `n` of them."""
+    from .shape import load
+
+    if not path.exists():
+        raise InputError(f"no such file: {path}")
+    points = load(path).points
+    if len(points) != n:
+        raise InputError(f"{path.name} has {len(points)} vertices, the rig's rest shape {n}: --from needs a posed "
+                         "mesh of the same connectivity")
+    return points
+
+
+def _error_picture(path, points, faces, error, *, title: str) -> None:
+    """The fitted pose coloured by the error per vertex (share of the diagonal), with a colour bar."""
+    import matplotlib.pyplot as plt
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+
+    from .render import draw_shape, view_frame
+
+    norm = Normalize(0.0, max(float(error.max()), 1e-12))
+    fig, ax = plt.subplots(figsize=(7.5, 6.5), dpi=100)
+    draw_shape(ax, points, faces, colormaps["viridis"](norm(error))[:, :3], view_frame(points),
+               title=f"{title}: error mean {100 * error.mean():.3g}%, max {100 * error.max():.3g}% of the diagonal")
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax, shrink=0.7, label="error / diagonal")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def _temp_beside(path: Path) -> Path:

@@ -37,6 +37,7 @@ __all__ = [
     "bone_transforms",
     "pose_vertices",
     "fit_bone_transforms",
+    "fit_skinned_transforms",
 ]
 
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
@@ -387,3 +388,176 @@ def fit_bone_transforms(rest, posed, labels, *, n_parts: int | None = None) -> n
     out[:, :3, :3] = R
     out[:, :3, 3] = cq - np.einsum("kab,kb->ka", R, cp)
     return out
+
+
+def _check_pair(rest, posed) -> tuple[np.ndarray, np.ndarray]:
+    P = np.asarray(rest, dtype=np.float64)
+    Q = np.asarray(posed, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3 or Q.shape != P.shape:
+        raise InputError(f"`rest` and `posed` should both have shape (N, 3), shapes are {P.shape} and {Q.shape}")
+    if not (np.isfinite(P).all() and np.isfinite(Q).all()):
+        raise InputError("`rest` and `posed` must be finite")
+    return P, Q
+
+
+def _fit_affine(x, y, w, start, ridge: float) -> np.ndarray:
+    """The affine transforms minimizing ``sum_v |sum_j w_vj M_j [x_v 1] - y_v|^2`` (normal equations;
+    `x`, `y` already centred and scaled).
+
+    LBS is linear in the 12 entries of every bone's ``3x4`` matrix ``M_j``, and the three output
+    coordinates share one design matrix ``D[v, 4j + c] = w_vj xt_vc`` (``xt = [x 1]``), so one
+    ``4J x 4J`` system with three right-hand sides. A few proximal steps
+    ``M <- argmin |D M - y|^2 + lam |M - M_prev|^2`` from `start` (``lam = ridge * mean diagonal``):
+    the directions the points determine converge to the least-squares fit (the ridge's bias shrinks
+    by ``lam / (sigma + lam)`` a step), those they do not (weights on a plane, or on a few points)
+    stay at `start`.
+    """
+    from scipy import sparse
+    from scipy.linalg import cho_factor, cho_solve
+
+    N, J = w.shape
+    xt = np.hstack([x, np.ones((N, 1))])
+    rows, cols = np.nonzero(w)
+    vals = w[rows, cols][:, None] * xt[rows]  # (nnz, 4)
+    D = sparse.csr_matrix((vals.ravel(), (np.repeat(rows, 4), (4 * cols[:, None] + np.arange(4)).ravel())),
+                          shape=(N, 4 * J))
+    G = (D.T @ D).toarray()
+    lam = ridge * max(float(np.trace(G)) / (4 * J), 1e-300)
+    S = start[:, :3, :].transpose(0, 2, 1).reshape(4 * J, 3)  # column a = output coordinate a
+    factor = cho_factor(G + lam * np.eye(4 * J))
+    rhs, M = D.T @ y, S
+    for _ in range(4):
+        M = cho_solve(factor, rhs + lam * M)
+    out = np.broadcast_to(np.eye(4), (J, 4, 4)).copy()
+    out[:, :3, :] = M.reshape(J, 4, 3).transpose(0, 2, 1)
+    return out
+
+
+def _nearest_rigid(A: np.ndarray) -> np.ndarray:
+    """Each ``(4, 4)`` affine with its linear part replaced by the nearest rotation (polar decomposition)."""
+    U, _, Vt = np.linalg.svd(A[:, :3, :3])
+    d = np.sign(np.linalg.det(U @ Vt))
+    d[d == 0] = 1.0
+    U[:, :, 2] *= d[:, None]
+    out = A.copy()
+    out[:, :3, :3] = U @ Vt
+    return out
+
+
+def _fit_translations(x, y, w, A, ridge: float) -> np.ndarray:
+    """`A` with the translations re-solved for its rotations fixed: ``min_t |W t - r|^2``, ``r = y - LBS(A, t=0)``
+    (proximal steps from `A`'s translations, as in :func:`_fit_affine`)."""
+    r = y - np.einsum("vj,vja->va", w, np.einsum("jab,vb->vja", A[:, :3, :3], x))
+    G = w.T @ w
+    lam = ridge * max(float(np.trace(G)) / len(G), 1e-300)
+    t, rhs, M = A[:, :3, 3], w.T @ r, G + lam * np.eye(len(G))
+    for _ in range(4):  # proximal steps, as in _fit_affine
+        t = np.linalg.solve(M, rhs + lam * t)
+    out = A.copy()
+    out[:, :3, 3] = t
+    return out
+
+
+def _lbs(x, w, A) -> np.ndarray:
+    M = (w @ A[:, :3, :].reshape(len(A), 12)).reshape(-1, 3, 4)
+    return np.einsum("nab,nb->na", M[:, :, :3], x) + M[:, :, 3]
+
+
+def _rigid_sweeps(x, y, w, A, sweeps: int) -> np.ndarray:
+    """Block coordinate descent over the bones (the rigid-bone update of SSDR, Le & Deng 2012).
+
+    With the other bones fixed, bone j's rotation and translation minimize
+    ``sum_v w_vj^2 |R x_v + t - q_v / w_vj|^2``, ``q_v = y_v - sum_{k != j} w_vk T_k x_v``:
+    a weighted Kabsch problem with a closed form, so every step lowers the LBS error.
+    """
+    A = A.copy()
+    pred = _lbs(x, w, A)
+    support = [np.flatnonzero(w[:, j] > 0) for j in range(w.shape[1])]
+    for _ in range(sweeps):
+        for j, s in enumerate(support):
+            if len(s) < 3:
+                continue
+            wj, xs = w[s, j], x[s]
+            own = wj[:, None] * (xs @ A[j, :3, :3].T + A[j, :3, 3])
+            q = y[s] - pred[s] + own  # the part of the target bone j must explain, times w_vj
+            a = wj @ wj
+            cp = (wj**2) @ xs / a  # centroid of x under weights w^2
+            cz = wj @ q / a  # centroid of q / w under weights w^2
+            H = (wj[:, None] * xs).T @ q - a * np.outer(cp, cz)
+            U, _, Vt = np.linalg.svd(H)
+            S = np.eye(3)
+            S[2, 2] = 1.0 if np.linalg.det(Vt.T @ U.T) >= 0 else -1.0
+            R = Vt.T @ S @ U.T
+            A[j, :3, :3], A[j, :3, 3] = R, cz - R @ cp
+            pred[s] += wj[:, None] * (xs @ R.T + A[j, :3, 3]) - own
+    return A
+
+
+def fit_skinned_transforms(rest, posed, weights, start=None, *, rigid: bool = True, iterations: int = 30,
+                           ridge: float = 1e-6) -> np.ndarray:
+    """Bone transforms that make linear blend skinning of `rest` reproduce `posed`.
+
+    Minimizes ``sum_v |sum_j w_vj T_j x_v - y_v|^2``, the error of the pose itself, rather than
+    each part's own rigid fit (:func:`fit_bone_transforms`, the start): near a joint, where a
+    vertex blends several bones, the two differ. Steps: the affine least-squares fit (linear in
+    the 12 entries of every transform, with a small ridge towards `start` for the entries the points
+    do not determine); for rigid bones, its
+    linear parts projected to the nearest rotations (polar decomposition), the translations
+    re-solved, and `iterations` sweeps of per-bone weighted Kabsch updates (SSDR's rigid-bone step),
+    each of which lowers the error. The better of the start and the result is returned, so the
+    error is never above the start's.
+
+    Parameters
+    ----------
+    rest, posed : (N, 3) float
+        Corresponding positions (the same connectivity).
+    weights : (N, J) float
+        Skin weights, column ``j`` for transform ``j``; rows are divided by their sums.
+    start : (J, 4, 4) float, default=None
+        Initial transforms; None: per-part Kabsch on the argmax of `weights`
+        (``fit_bone_transforms(rest, posed, weights.argmax(1), n_parts=J)``).
+    rigid : bool, default=True
+        Rotations and translations only (what glTF node TRS and BVH can play); False returns the
+        affine fit (shear and non-uniform scale allowed).
+    iterations : int, default=30
+        Sweeps of the per-bone updates of the rigid fit.
+    ridge : float, default=1e-6
+        Weight of the pull towards `start`, relative to the mean diagonal of the normal equations
+        (> 0 keeps them solvable for a bone whose weighted points do not determine an affine map).
+
+    Returns
+    -------
+    (J, 4, 4) float
+        Rest-to-pose transforms, as :func:`pose_vertices` takes them.
+
+    Raises
+    ------
+    InputError
+        If the shapes do not fit together or a weight row has no positive entry.
+    """
+    P, Q = _check_pair(rest, posed)
+    w = np.asarray(weights, dtype=np.float64)
+    J = w.shape[1] if w.ndim == 2 else 0
+    w = _check_weights(w, len(P), J)
+    if not iterations >= 0 or not ridge > 0:
+        raise InputError(f"`iterations` must be >= 0 and `ridge` > 0, got {iterations} and {ridge}")
+    if start is None:
+        start = fit_bone_transforms(P, Q, np.argmax(w, axis=1), n_parts=J)
+    A0 = np.asarray(start, dtype=np.float64)
+    if A0.shape != (J, 4, 4) or not np.isfinite(A0).all():
+        raise InputError(f"`start` should be finite with shape ({J}, 4, 4), shape is {A0.shape}")
+    # centre and scale, so the ridge and the conditioning do not depend on units: x' = (x - c) / s
+    c = P.mean(axis=0)
+    s = float(np.linalg.norm(np.ptp(P, axis=0))) or 1.0
+    x, y = (P - c) / s, (Q - c) / s
+    to_n = np.diag([1 / s, 1 / s, 1 / s, 1.0])
+    to_n[:3, 3] = -c / s
+    from_n = np.linalg.inv(to_n)
+    B0 = to_n @ A0 @ from_n
+    B = _fit_affine(x, y, w, B0, ridge)
+    if rigid:
+        B = _rigid_sweeps(x, y, w, _fit_translations(x, y, w, _nearest_rigid(B), ridge), iterations)
+        B[:, 3] = (0.0, 0.0, 0.0, 1.0)
+    err = [np.square(_lbs(x, w, T) - y).sum() for T in (B0, B)]
+    best = B if err[1] <= err[0] else B0
+    return from_n @ best @ to_n

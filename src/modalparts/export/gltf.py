@@ -21,7 +21,10 @@ Attributes"):
   normals), JOINTS_0 (UNSIGNED_BYTE, UNSIGNED_SHORT past 256 joints) and
   WEIGHTS_0 (FLOAT): each vertex's four largest weights, renormalized so
   their float32 values add up to 1 (the validator checks the sum), with
-  joint index 0 in unused slots (it warns about a non-zero index of weight 0).
+  joint index 0 in unused slots (it warns about a non-zero index of weight 0);
+- with a `pose` (per-joint rigid rest-to-pose transforms): one animation,
+  ``pose``, of one keyframe at time 0 that sets every joint node's
+  translation and rotation to the pose; the nodes themselves stay at rest.
 """
 
 from __future__ import annotations
@@ -84,7 +87,37 @@ def _pad4(b: bytes) -> bytes:
     return b + b"\0" * (-len(b) % 4)
 
 
-def write_rig_glb(path, vertices, faces, skeleton, weights) -> None:
+def _pose_trs(tree, pose) -> tuple[np.ndarray, np.ndarray]:
+    """Each joint node's local translation and rotation (``x, y, z, w``) that plays `pose`.
+
+    A skinning matrix is ``A_j = N_j T(-h_j)`` (``N_j`` the node's world matrix, ``T(-h_j)`` its inverse
+    bind matrix), so ``N_j = A_j T(h_j)`` and the local matrix is ``N_parent^-1 N_j`` (a root's parent, the
+    armature node when there is one, is the identity).
+    """
+    from scipy.spatial.transform import Rotation
+
+    J = len(tree.parents)
+    A = np.asarray(pose, dtype=np.float64)
+    if A.shape != (J, 4, 4) or not np.isfinite(A).all():
+        raise InputError(f"`pose` should be finite with shape ({J}, 4, 4), shape is {A.shape}")
+    R = A[:, :3, :3]
+    off = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+    if (off > 1e-6).any() or (np.linalg.det(R) <= 0).any() or np.abs(A[:, 3] - (0, 0, 0, 1)).max() > 1e-9:
+        bad = int(np.argmax(off))
+        raise InputError(f"glTF joints play rotations and translations only: `pose` of joint {bad} is not rigid "
+                         f"(|R^T R - I| = {off[bad]:.3g}); fit with rigid=True")
+    world = A.copy()
+    world[:, :3, 3] += np.einsum("jab,jb->ja", R, tree.heads)  # A_j T(h_j)
+    local = world.copy()
+    has_parent = tree.parents >= 0
+    inv = np.linalg.inv(world[tree.parents[has_parent]])
+    local[has_parent] = inv @ world[has_parent]
+    q = Rotation.from_matrix(local[:, :3, :3]).as_quat()  # x, y, z, w: glTF's order
+    q *= np.where(q[:, 3:] < 0, -1.0, 1.0)
+    return local[:, :3, 3], q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def write_rig_glb(path, vertices, faces, skeleton, weights, pose=None) -> None:
     """Write a skinned mesh (or point cloud) with its skeleton as binary glTF 2.0.
 
     Parameters
@@ -103,12 +136,17 @@ def write_rig_glb(path, vertices, faces, skeleton, weights) -> None:
         see :mod:`modalparts.skinning`.
     weights : (N, J) float
         Column ``j`` for joint ``j``; each row's four largest are kept.
+    pose : (J, 4, 4) float, default=None
+        Rigid rest-to-pose transforms of the joints (as
+        :func:`~modalparts.skinning.fit_skinned_transforms` returns them),
+        written as an animation of one keyframe; None writes no animation.
 
     Raises
     ------
     InputError
-        On shapes that do not fit together, face indices out of range, or a
-        skeleton that :func:`~modalparts.skinning.joint_tree` rejects.
+        On shapes that do not fit together, face indices out of range, a
+        skeleton that :func:`~modalparts.skinning.joint_tree` rejects, or a
+        `pose` that is not rigid.
     """
     import pygltflib as g
 
@@ -174,6 +212,18 @@ def write_rig_glb(path, vertices, faces, skeleton, weights) -> None:
         top = len(nodes)
         name = "armature" if "armature" not in tree.names else "armature_"
         nodes.append(g.Node(name=name, children=[int(r) + 1 for r in tree.roots]))
+    animations = []
+    if pose is not None:
+        t, q = _pose_trs(tree, pose)
+        time_acc = add(np.zeros(1, np.float32), g.FLOAT, g.SCALAR, None, minmax=True)
+        samplers, channels = [], []
+        for j in range(J):
+            for value, kind, path_ in ((t[j], g.VEC3, "translation"), (q[j], g.VEC4, "rotation")):
+                samplers.append(g.AnimationSampler(input=time_acc, output=add(value[None].astype(np.float32), g.FLOAT,
+                                                                               kind, None), interpolation="LINEAR"))
+                channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
+                                                   target=g.AnimationChannelTarget(node=j + 1, path=path_)))
+        animations = [g.Animation(name="pose", samplers=samplers, channels=channels)]
     gltf = g.GLTF2(
         asset=g.Asset(version="2.0", generator="modalparts"),
         scene=0,
@@ -184,6 +234,7 @@ def write_rig_glb(path, vertices, faces, skeleton, weights) -> None:
         accessors=accessors,
         bufferViews=views,
         buffers=[g.Buffer(byteLength=len(blob))],
+        animations=animations,
     )
     gltf.set_binary_blob(bytes(blob))
     data = gltf.save_to_bytes()
