@@ -137,3 +137,21 @@ def test_shape_up_is_checked():
     for bad in ([0, 0, 0], [1, 2], [np.nan, 1, 0], "up"):
         with pytest.raises(InputError, match="`up`"):
             Shape(points, up=bad)
+
+
+def test_refine_and_pose_draw_the_saved_up_axis(tmp_path):
+    """modes.npz keeps the file's up axis, so `refine` and `pose` draw a glb as `decompose` did."""
+    from modalparts.cli import main
+    from modalparts.export.state import load_state
+
+    _figure().export(tmp_path / "figure.glb")
+    _figure().export(tmp_path / "figure.obj")
+    for name in ("figure.glb", "figure.obj"):
+        out = tmp_path / name.replace(".", "_")
+        assert main(["-q", "decompose", str(tmp_path / name), "-o", str(out), "--parts", "3"]) == 0
+        up = load_state(out / "modes.npz")["up"]
+        assert (up is None) == name.endswith(".obj")
+        if up is not None:
+            assert np.allclose(up, Y)
+        assert main(["-q", "pose", str(out), "--rotate", "1:z:30"]) == 0
+        assert (out / "posed.png").exists()

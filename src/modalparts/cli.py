@@ -271,7 +271,7 @@ def _run_refine(args) -> int:
             names += write_rig_files(tmp, state["input_points"], faces, skel, skin)
         if not args.no_preview:
             parts_preview(state["input_points"], faces, labels, tmp / "preview.png", title=summary.get("input", ""),
-                          adjacent=touching)
+                          adjacent=touching, up=state["up"])
             names.append("preview.png")
         names.append("summary.json")
         summary["files"] = names
@@ -287,7 +287,7 @@ def _run_pose(args) -> int:
 
     from .export import adjacent_parts, part_colors, write_ply
     from .export.state import load_state
-    from .render import render_pose
+    from .render import render_error, render_pose
     from .skinning import bone_transforms, fit_skinned_transforms, parse_rotation, pose_vertices
 
     outdir = Path(args.outdir)
@@ -332,9 +332,9 @@ def _run_pose(args) -> int:
     try:
         if error is None:
             render_pose(tmp_png, posed, faces, labels, rest, skeleton=skel, transforms=transforms,
-                        title=" ".join(args.rotate) or "rest pose")
+                        title=" ".join(args.rotate) or "rest pose", up=state["up"])
         else:
-            _error_picture(tmp_png, posed, faces, error, title=f"fitted to {Path(args.from_mesh).name}")
+            render_error(tmp_png, posed, faces, error, title=f"fitted to {Path(args.from_mesh).name}", up=state["up"])
         if args.mesh:
             touching = adjacent_parts(state["point_labels"], state["W"])  # as parts.ply
             write_ply(tmps[1], posed, faces, part_colors(int(labels.max()) + 1, touching)[labels], double=True)
@@ -368,24 +368,6 @@ def _read_posed(path: Path, n: int):
         raise InputError(f"{path.name} has {len(points)} vertices, the rig's rest shape {n}: --from needs a posed "
                          "mesh of the same connectivity")
     return points
-
-
-def _error_picture(path, points, faces, error, *, title: str) -> None:
-    """The fitted pose coloured by the error per vertex (share of the diagonal), with a colour bar."""
-    import matplotlib.pyplot as plt
-    from matplotlib import colormaps
-    from matplotlib.colors import Normalize
-
-    from .render import draw_shape, view_frame
-
-    norm = Normalize(0.0, max(float(error.max()), 1e-12))
-    fig, ax = plt.subplots(figsize=(7.5, 6.5), dpi=100)
-    draw_shape(ax, points, faces, colormaps["viridis"](norm(error))[:, :3], view_frame(points),
-               title=f"{title}: error mean {100 * error.mean():.3g}%, max {100 * error.max():.3g}% of the diagonal")
-    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax, shrink=0.7, label="error / diagonal")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
 
 
 def _temp_beside(path: Path) -> Path:

@@ -376,6 +376,22 @@ def render_pose(path, vertices, faces, labels, rest_vertices=None, *, skeleton=N
     plt.close(fig)
 
 
+def render_error(path, points, faces, error, *, title: str, up=None) -> None:
+    """Write a PNG of a fitted pose coloured by the error per vertex (`error` ``(N,)``,
+    a share of the diagonal), with a colour bar; `up` as in :func:`view_frame`."""
+    from matplotlib.colors import Normalize
+
+    norm = Normalize(0.0, max(float(error.max()), 1e-12))
+    fig, ax = plt.subplots(figsize=(7.5, 6.5), dpi=100)
+    draw_shape(ax, points, faces, matplotlib.colormaps["viridis"](norm(error))[:, :3],
+               view_frame(points, up, faces=faces),
+               title=f"{title}: error mean {100 * error.mean():.3g}%, max {100 * error.max():.3g}% of the diagonal")
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax, shrink=0.7, label="error / diagonal")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def draw_bones(ax, tree, A, frame) -> None:
     """Draw the bones (parent head to head, leaf head to tail) of `tree`
     (:class:`modalparts.skinning.JointTree`) moved by transforms `A` (or at rest)."""

@@ -36,6 +36,7 @@ def save_state(path, dec) -> None:
             "input_points": dec.shape.points,
             "input_faces": dec.shape.faces,
             "polygon_of": dec.shape.polygon_of,
+            "up": dec.shape.up,
             "points": dec.prepared.points,
             "vertex_map": dec.prepared.vertex_map,
             "W": dec.weights,
@@ -61,6 +62,7 @@ def write_state(path, state: dict) -> None:
         input_points=state["input_points"],
         input_faces=np.zeros((0, 3), np.int64) if f is None else f,
         polygon_of=np.zeros(0, np.int64) if state.get("polygon_of") is None else state["polygon_of"],
+        up=np.zeros(0) if state.get("up") is None else np.asarray(state["up"], np.float64),
         points=state["points"],
         vertex_map=state["vertex_map"],
         w_data=W.data,
@@ -93,9 +95,10 @@ def load_state(path) -> dict:
     s.setdefault("piece_points", np.array([0, n], np.int64))
     s["subsampled"] = bool(s.get("subsampled", False))
     s["creases"] = bool(s.get("creases", False))  # older files: no crease snapping on refine
-    for key in ("input_faces", "faces", "polygon_of"):
+    for key in ("input_faces", "faces", "polygon_of", "up"):
         if key in s and len(s[key]) == 0:
             s[key] = None
     s.setdefault("faces", None)
     s.setdefault("polygon_of", None)  # files written before polygons were kept
+    s.setdefault("up", None)  # the file's up axis (glTF's +Y), None where the format has none
     return s
