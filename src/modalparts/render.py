@@ -16,7 +16,8 @@ matplotlib.use("Agg")
 import matplotlib.figure  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
+from matplotlib.collections import TriMesh  # noqa: E402
+from matplotlib.tri import Triangulation  # noqa: E402
 
 from .errors import InputError  # noqa: E402
 from .export.ply import adjacent_parts, part_colors  # noqa: E402
@@ -128,8 +129,7 @@ def draw_shape(ax, points, faces, colors, frame, *, title=None, point_size=None)
         shade = 0.35 + 0.65 * np.abs(nrm[:, 2]) / np.maximum(np.linalg.norm(nrm, axis=1), 1e-300)
         fc = colors[f].mean(axis=1) * shade[:, None]
         order = np.argsort(tri[:, :, 2].mean(axis=1))
-        pc = PolyCollection(tri[order, :, :2], facecolors=np.clip(fc[order], 0, 1), edgecolors="none")
-        ax.add_collection(pc, autolim=False)  # the limits are set below: no extents of every triangle
+        ax.add_collection(_flat_triangles(tri[order, :, :2], np.clip(fc[order], 0, 1)), autolim=False)
     else:
         order = np.argsort(P[:, 2])
         # marker areas that cover a panel's silhouette (4000 / n was faint)
@@ -141,7 +141,23 @@ def draw_shape(ax, points, faces, colors, frame, *, title=None, point_size=None)
     ax.set_aspect("equal")
     ax.axis("off")
     if title:
-        ax.set_title(title, fontsize=10)
+        ax.set_title(title, fontsize=10, y=1.0)  # a fixed place: no tight bbox of every axis
+
+
+def _flat_triangles(tri: np.ndarray, colors: np.ndarray) -> TriMesh:
+    """Triangles ``(F, 3, 2)`` in one flat colour each ``(F, 3)``, drawn in their order: one
+    Gouraud mesh whose corners share their triangle's colour, drawn in one call (a
+    PolyCollection makes a Path per triangle, most of a preview's time)."""
+    xy = tri.reshape(-1, 2)
+    mesh = TriMesh(Triangulation(xy[:, 0], xy[:, 1], np.arange(len(xy)).reshape(-1, 3)))
+    mesh.set_facecolor(np.repeat(colors, 3, axis=0))
+    return mesh
+
+
+def _save(fig, path) -> None:
+    """Write `fig` as PNG and close it; zlib level 3: about half the default's time, files 10% larger."""
+    fig.savefig(path, pil_kwargs={"compress_level": 3})
+    plt.close(fig)
 
 
 def _scalar_colors(v, cmap="viridis"):
@@ -171,7 +187,7 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     ax = fig.add_subplot(gs[0, 2])
     rig = np.log10(np.maximum(dec.rigidity, 1e-300))
     draw_shape(ax, prep.points, prep.faces, _scalar_colors(-rig, "RdYlBu_r"), frame)
-    ax.set_title("local rigidity (Fig. 3): red = rigid", fontsize=10)
+    ax.set_title("local rigidity (Fig. 3): red = rigid", fontsize=10, y=1.0)
 
     ax = fig.add_subplot(gs[0, 3])
     # a file of several pieces: the error curve and the modes are its largest piece's (by area)
@@ -204,13 +220,12 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
         disp = mp_.points + v * (0.08 * diag / max(mag.max(), 1e-300))
         draw_shape(ax, disp, mp_.faces, _scalar_colors(mag, "magma"), frame)
         where = " of the largest piece" if dec.pieces else " (Fig. 2)"
-        ax.set_title(f"mode {k + 1}{where}: lambda={m.values[k]:.3g}, a={main.articulation[k]:.2f}", fontsize=9)
+        ax.set_title(f"mode {k + 1}{where}: lambda={m.values[k]:.3g}, a={main.articulation[k]:.2f}", fontsize=9, y=1.0)
     if dec.boundary is not None:
         _boundary_row(fig, gs, dec, frame)
     if dec.skeleton is not None:
         _rig_row(fig, gs[rows - 1, :], dec, frame, big)
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _boundary_row(fig, gs, dec, frame):
@@ -276,8 +291,7 @@ def parts_preview(points, faces, labels, path, *, title="", adjacent=None, up=No
     gs = fig.add_gridspec(1, 2, left=0.01, right=0.99, bottom=0.01, top=0.93, wspace=0.05)
     frame = view_frame(points, up, faces=faces)
     _both_sides(fig, [gs[0, 0], gs[0, 1]], points, drawn, labels, colors, frame, f"{title}: {n} parts")
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _both_sides(fig, specs, points, faces, labels, colors, frame, title) -> None:
@@ -294,7 +308,7 @@ def _both_sides(fig, specs, points, faces, labels, colors, frame, title) -> None
     for spec, fr, side in zip(specs, (frame, back), ("front", "back"), strict=True):
         ax = fig.add_subplot(spec)
         draw_shape(ax, points, faces, colors[labels], fr)
-        ax.set_title(f"{title} ({side}{note})", fontsize=11)
+        ax.set_title(f"{title} ({side}{note})", fontsize=11, y=1.0)
 
 
 def _visible_labels(points, faces, labels, frame, *, pixels: int = 200) -> np.ndarray:
@@ -312,8 +326,7 @@ def _visible_labels(points, faces, labels, frame, *, pixels: int = 200) -> np.nd
     if faces is not None and len(faces):
         tri = P[faces]
         order = np.argsort(tri[:, :, 2].mean(axis=1))
-        ax.add_collection(PolyCollection(tri[order, :, :2], facecolors=code[labels[faces[order, 0]]],
-                                         edgecolors="none", antialiased=False), autolim=False)
+        ax.add_collection(_flat_triangles(tri[order, :, :2], code[labels[faces[order, 0]]]), autolim=False)
     else:
         order = np.argsort(P[:, 2])
         ax.scatter(P[order, 0], P[order, 1], c=code[labels[order]], s=4.0, linewidths=0, antialiased=False)
@@ -372,8 +385,7 @@ def render_pose(path, vertices, faces, labels, rest_vertices=None, *, skeleton=N
         if tree is not None:
             draw_bones(ax, tree, A, frame)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def render_error(path, points, faces, error, *, title: str, up=None) -> None:
@@ -388,8 +400,7 @@ def render_error(path, points, faces, error, *, title: str, up=None) -> None:
                title=f"{title}: error mean {100 * error.mean():.3g}%, max {100 * error.max():.3g}% of the diagonal")
     fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax, shrink=0.7, label="error / diagonal")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def draw_bones(ax, tree, A, frame) -> None:
