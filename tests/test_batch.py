@@ -298,7 +298,7 @@ def test_worker_dying_twice_is_an_error_line(good, tmp_path, caplog):
 
 
 def test_cli_local_cluster_memory_limit(good, tmp_path, monkeypatch, capsys):
-    """--jobs and --memory-limit make the local cluster (single-threaded workers, one BLAS thread, a dying
+    """--jobs and --memory-limit make the local cluster (single-threaded workers, the cores' BLAS threads, a dying
     worker's task run once more); a worker over its memory limit is ended by its nanny, twice for the
     same input, which is then an error line; the other input completes."""
     import dask
@@ -324,7 +324,10 @@ def test_cli_local_cluster_memory_limit(good, tmp_path, monkeypatch, capsys):
     assert made["n_workers"] == 2 and made["threads_per_worker"] == 1 and made["processes"]
     assert made["memory_limit"] == 800e6 and made["limits"] == [800e6, 800e6]
     assert made["config"]["distributed.scheduler.allowed-failures"] == 1
-    assert made["config"]["distributed.nanny.pre-spawn-environ"]["OPENBLAS_NUM_THREADS"] == 1
+    from modalparts.batch import _cores
+
+    # the cores shared out: two workers of one BLAS thread on two cores
+    assert made["config"]["distributed.nanny.pre-spawn-environ"]["OPENBLAS_NUM_THREADS"] == max(1, _cores() // 2)
     rows = {r["output"]: r for r in read_index(out)}
     assert rows[good[0].stem]["status"] == "ok" and is_complete(out / good[0].stem)
     assert rows["hog"]["status"] == "error" and rows["hog"]["error"].startswith("its worker died 2 times")

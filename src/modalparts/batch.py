@@ -3,7 +3,7 @@
 Every input is one task, decomposed and written by a worker exactly as ``modalparts decompose``
 writes one result (:func:`modalparts.cli.write_outputs`: a folder is complete, with its
 summary.json, or has none), so workers share nothing but the file system. By default the tasks
-run on a local cluster of worker processes (one thread and one BLAS thread each); with
+run on a local cluster of worker processes (one thread each, the cores shared out as BLAS threads); with
 ``scheduler=`` on an existing Dask scheduler, whose workers must see the inputs and OUTROOT at the
 same paths and run the same modalparts version (checked per task).
 
@@ -235,7 +235,7 @@ def run_one(input_path: str, outroot: str, name: str, options: dict, *, preview:
     _reset_peak()
     row = {"parts": None}
     try:
-        with _time_limit(timeout), threadpool_limits(limits=1):
+        with _time_limit(timeout), threadpool_limits(limits=_blas_threads()):
             if version is not None and version != __version__:
                 raise InputError(f"this worker runs modalparts {__version__}, the batch {version}")
             path, outdir = Path(input_path), Path(outroot) / name
@@ -318,8 +318,14 @@ def _engine(client, scheduler, jobs, memory_limit):
         finally:
             c.close()
         return
+    # the cores a worker's own: two workers of one BLAS thread on two cores, one worker of two
+    # (a single decompose's eigensolve uses both: 3.6 s a model, 6.5 s on one thread)
+    blas = max(1, _cores() // max(int(jobs), 1))
     environ = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
-               "OMP_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1, "MKL_NUM_THREADS": 1}
+               "OMP_NUM_THREADS": blas, "OPENBLAS_NUM_THREADS": blas, "MKL_NUM_THREADS": blas}
+    # Dask's 64 kB trim threshold hands every freed numpy temporary back to the system: a model
+    # 6.5-7.5 s in a worker against 4.7-6.3 s with glibc's own (4.2-5.1 s in-process)
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     with dask.config.set({"distributed.scheduler.allowed-failures": 1,
                           "distributed.nanny.pre-spawn-environ": environ}), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # e.g. the dashboard's port taken: another is used
@@ -337,8 +343,8 @@ def _engine(client, scheduler, jobs, memory_limit):
 
 def local_client(jobs=None, memory_limit="auto"):
     """A context manager giving a ``distributed.Client`` of a local cluster set up as :func:`batch`'s
-    own (`jobs` single-threaded worker processes, one BLAS thread each, a dying worker's task run once
-    more), for several batches on one cluster."""
+    own (`jobs` single-threaded worker processes, the cores shared out as their BLAS threads, a
+    dying worker's task run once more), for several batches on one cluster."""
     return _engine(None, None, jobs or _cores(), memory_limit)
 
 
@@ -361,6 +367,15 @@ def _clock(seconds: float) -> str:
     if s < 60:
         return f"{s} s"
     return f"{s // 60} min {s % 60:02d} s" if s < 3600 else f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+def _blas_threads() -> int:
+    """The BLAS threads of a task: what the local cluster gave its worker (``OMP_NUM_THREADS``),
+    else one (a worker of someone else's cluster shares its machine with its other threads)."""
+    try:
+        return max(1, int(os.environ.get("OMP_NUM_THREADS", "1")))
+    except ValueError:
+        return 1
 
 
 def _cores() -> int:
