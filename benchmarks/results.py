@@ -3,16 +3,17 @@
     python benchmarks/results.py [--data ../shared/data] [--skip speed,robustness,...]
 
 Runs, each in its own process, and collects their Markdown (pictures go to docs/results/):
-- ``psb.py``: the Princeton benchmark's four measures on psb-dev, ours and the humans' (mesh input),
-  with decompose's defaults (the hierarchy and the crease cuts), then the same with each model's
-  vertices as a point cloud, then without both, without the creases and without the hierarchy;
+- ``psb.py``: the Princeton benchmark's measures on psb-wide, the odd ids (where thresholds are
+  chosen) and the even ids (where they are reported), ours, the humans' and CGAL SDF's 1 - RI;
+  then psb-dev as a mesh and as its vertices alone (a point cloud);
+- ``invariance.py``: mirror, pieces, mesh vs cloud, start, noise, holes, resampling on psb-wide models;
 - ``counts.py``: the automatic part count on synthetic shapes of known count;
-- ``robustness.py``: the perturbations of the paper's Fig. 7 and more, against the clean result, with the
-  defaults, without both (``--no-hierarchy --no-creases``) and without the creases;
-- ``count_independence.py``: final decompositions from 5 and 12 initial parts, without and with the hierarchy;
-- ``poses.py``: the horse's 10 poses against each other, with the defaults and without both;
-- ``rigs.py``: our rig against the artist rigs (cow, cheburashka);
-- ``core.py speed``: time and memory at scan scale.
+- ``robustness.py``: the perturbations of the paper's Fig. 7 and more, against the clean result;
+- ``count_independence.py``: final decompositions from 5 and 12 initial parts;
+- ``poses.py``: the horse's 10 poses against each other;
+- ``rigs.py`` and ``animation.py``: our rig against the artist rigs (cow, cheburashka), their parts,
+  joints and weights, and the artist's poses played by each;
+- ``speed.py``: the command's wall-clock and peak memory as a user runs it (beside CGAL SDF where built).
 The page starts with the command, the date and the machine.
 """
 
@@ -64,6 +65,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--skip", default="", help="comma-separated sections to leave out")
+    ap.add_argument("--cgal", help="CGAL SDF's segmentation program, for speed.py's side-by-side times")
     args = ap.parse_args(argv)
     skip = set(filter(None, args.skip.split(",")))
     OUT.mkdir(parents=True, exist_ok=True)
@@ -72,34 +74,27 @@ def main(argv=None) -> int:
     out = OUT.relative_to(ROOT)
     # section files beside RESULTS.md, so the pictures they link are relative to docs/
     docs = DOCS.relative_to(ROOT)
-    md = {k: docs / f".section-{k}.md" for k in ("psb", "psb_cloud", "psb_plain", "psb_hierarchy", "psb_creases",
-                                                  "robustness", "robustness_plain", "robustness_hierarchy",
-                                                  "count", "rigs", "counts")}
+    md = {k: docs / f".section-{k}.md" for k in ("psb_odd", "psb_even", "psb", "psb_cloud", "robustness", "count",
+                                                  "rigs", "counts", "animation")}
 
-    def psb(name, *flags):
-        return (name, ["benchmarks/psb.py", f"{data}/psb-dev", "--out", str(out / name), *flags,
+    def psb(name, data_dir, *flags):
+        return (name, ["benchmarks/psb.py", f"{data}/{data_dir}", "--out", str(out / name), *flags,
                        "--markdown", str(md[name])])
 
-    def robustness(name, *flags):
-        return (name, ["benchmarks/robustness.py", "--data", data, "--out", str(out / name), *flags,
-                       "--markdown", str(md[name])])
-
-    # decompose's defaults first (the hierarchy and the crease cuts), then without them
     jobs = [
-        psb("psb"),
-        psb("psb_cloud", "--input", "cloud"),
-        psb("psb_plain", "--no-hierarchy", "--no-creases"),
-        psb("psb_hierarchy", "--no-creases"),
-        psb("psb_creases", "--no-hierarchy"),
+        psb("psb_odd", "psb-wide", "--half", "odd", "--jobs", "2"),
+        psb("psb_even", "psb-wide", "--half", "even", "--jobs", "2"),
+        psb("psb", "psb-dev"),
+        psb("psb_cloud", "psb-dev", "--input", "cloud"),
+        ("invariance", ["benchmarks/invariance.py", "--data", data, "--jobs", "2"]),
         ("counts", ["benchmarks/counts.py", "--markdown", str(md["counts"])]),
-        robustness("robustness"),
-        robustness("robustness_plain", "--no-hierarchy", "--no-creases"),
-        robustness("robustness_hierarchy", "--no-creases"),
+        ("robustness", ["benchmarks/robustness.py", "--data", data, "--out", str(out / "robustness"),
+                        "--markdown", str(md["robustness"])]),
         ("count", ["benchmarks/count_independence.py", "--data", data, "--markdown", str(md["count"])]),
         ("poses", ["benchmarks/poses.py", "--data", data]),
-        ("poses_plain", ["benchmarks/poses.py", "--data", data, "--no-hierarchy", "--no-creases"]),
         ("rigs", ["benchmarks/rigs.py", "--data", data, "--markdown", str(md["rigs"])]),
-        ("speed", ["benchmarks/core.py", "speed", "--data", data]),
+        ("animation", ["benchmarks/animation.py", "--data", data, "--markdown", str(md["animation"])]),
+        ("speed", ["benchmarks/speed.py", "--data", data, *(["--cgal", args.cgal] if args.cgal else [])]),
     ]
     sections = []
     for name, cmd in jobs:
