@@ -281,14 +281,7 @@ def _run_refine(args) -> int:
 
 
 def _run_pose(args) -> int:
-    import json
-
-    import numpy as np
-
-    from .export import adjacent_parts, part_colors, write_ply
-    from .export.state import load_state
-    from .render import render_error, render_pose
-    from .skinning import bone_transforms, fit_skinned_transforms, parse_rotation, pose_vertices
+    from .skinning import parse_rotation
 
     outdir = Path(args.outdir)
     need = [outdir / n for n in ("skeleton.json", "weights.npy", "modes.npz", "labels.txt")]
@@ -296,37 +289,75 @@ def _run_pose(args) -> int:
     if missing:
         raise InputError(f"{outdir} lacks {', '.join(missing)}: run 'modalparts decompose' (without --no-rig) first")
     rotations = [parse_rotation(r) for r in args.rotate]
+    skel, state, weights, labels = _load_rig(outdir, rotations)
+    rest, n_joints = state["input_points"], len(skel["joints"])
+    if args.glb and not args.from_mesh:
+        raise InputError("--glb writes the rig fitted by --from POSED_MESH; give --from too")
+    transforms, posed, error = _pose(args, rest, weights, skel, rotations)
+    png = Path(args.output) if args.output else outdir / "posed.png"
+    glb = (Path(args.glb) if args.glb else outdir / "posed.glb") if error is not None else None
+    _write_pose_files(args, png, glb, state, skel, weights, labels, transforms, posed, error)
+    if error is not None:
+        sys.stdout.write(f"error of the fitted rig: mean {100 * error.mean():.4f}%, max {100 * error.max():.4f}% "
+                         f"of the bounding-box diagonal ({len(rest)} vertices, {n_joints} joints)\n")
+        log.info("fitted %d joints to %s; wrote %s, %s", n_joints, args.from_mesh, glb, png)
+    else:
+        log.info("posed %d vertices with %d rotation(s); wrote %s", len(rest), len(rotations), png)
+    return 0
+
+
+def _load_rig(outdir: Path, rotations: list):
+    """An earlier result's rig, checked against `rotations` and its own vertices:
+    ``(skeleton dict, state, weights (N, J), labels (N,))``."""
+    import json
+
+    import numpy as np
+
+    from .export.state import load_state
+
     skel = json.loads((outdir / "skeleton.json").read_text())
     n_joints = len(skel["joints"])
     for part, _, _ in rotations:
         if part >= n_joints:
             raise InputError(f"--rotate names part {part}, but the rig has parts 0..{n_joints - 1}")
     state = load_state(outdir / "modes.npz")
-    rest, faces = state["input_points"], state["input_faces"]
+    rest = state["input_points"]
     weights = np.load(outdir / "weights.npy", allow_pickle=False)
     labels = np.loadtxt(outdir / "labels.txt", dtype=np.int64, ndmin=1)
     if weights.shape != (len(rest), n_joints) or labels.shape != (len(rest),):
         raise InputError(f"{outdir}: weights.npy {weights.shape} / labels.txt do not match the "
                          f"{len(rest)} vertices and {n_joints} joints; decompose again")
-    if args.glb and not args.from_mesh:
-        raise InputError("--glb writes the rig fitted by --from POSED_MESH; give --from too")
-    error = None
-    if args.from_mesh:
-        target = _read_posed(Path(args.from_mesh), len(rest))
-        transforms = fit_skinned_transforms(rest, target, weights)
-        posed = pose_vertices(rest, weights, transforms)
-        diag = float(np.linalg.norm(np.ptp(rest, axis=0))) or 1.0
-        error = np.linalg.norm(posed - target, axis=1) / diag
-    else:
+    return skel, state, weights, labels
+
+
+def _pose(args, rest, weights, skel, rotations: list):
+    """The bone transforms ``(J, 4, 4)``, fitted to ``--from``'s mesh or from the rotations, the
+    posed vertices ``(N, 3)`` and, fitted, each vertex's error ``(N,)`` over the diagonal (else None)."""
+    import numpy as np
+
+    from .skinning import bone_transforms, fit_skinned_transforms, pose_vertices
+
+    if not args.from_mesh:
         transforms = bone_transforms(skel, rotations)
-        posed = pose_vertices(rest, weights, transforms)
-    png = Path(args.output) if args.output else outdir / "posed.png"
-    glb = (Path(args.glb) if args.glb else outdir / "posed.glb") if error is not None else None
+        return transforms, pose_vertices(rest, weights, transforms), None
+    target = _read_posed(Path(args.from_mesh), len(rest))
+    transforms = fit_skinned_transforms(rest, target, weights)
+    posed = pose_vertices(rest, weights, transforms)
+    diag = float(np.linalg.norm(np.ptp(rest, axis=0))) or 1.0
+    return transforms, posed, np.linalg.norm(posed - target, axis=1) / diag
+
+
+def _write_pose_files(args, png: Path, glb: Path | None, state, skel, weights, labels, transforms, posed, error):
+    """The picture `png`, ``--mesh``'s PLY and the fitted rig `glb`, each written beside its
+    target and renamed once all exist."""
+    from .export import adjacent_parts, part_colors, write_ply
+    from .render import render_error, render_pose
+
+    rest, faces = state["input_points"], state["input_faces"]
     targets = [png] + ([Path(args.mesh)] if args.mesh else []) + ([glb] if glb else [])
     for target in targets:
         if not target.parent.is_dir():
             raise InputError(f"cannot write {target}: no folder {target.parent}")
-    # every file is written beside its target and renamed once all exist
     tmps = [_temp_beside(t) for t in targets]
     tmp_png = tmps[0]
     try:
@@ -348,13 +379,6 @@ def _run_pose(args) -> int:
         for t in tmps:
             if t.exists():
                 t.unlink()
-    if error is not None:
-        sys.stdout.write(f"error of the fitted rig: mean {100 * error.mean():.4f}%, max {100 * error.max():.4f}% "
-                         f"of the bounding-box diagonal ({len(rest)} vertices, {n_joints} joints)\n")
-        log.info("fitted %d joints to %s; wrote %s, %s", n_joints, args.from_mesh, glb, png)
-    else:
-        log.info("posed %d vertices with %d rotation(s); wrote %s", len(rest), len(rotations), png)
-    return 0
 
 
 def _read_posed(path: Path, n: int):

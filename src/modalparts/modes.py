@@ -15,17 +15,8 @@ largest.
 
 The factorization of ``H - sigma I`` (sigma < 0 makes it positive definite)
 is CHOLMOD's when scikit-sparse is installed (the ``cholmod`` extra) and
-SuperLU's with the minimum-degree ordering on ``A^T + A`` otherwise. BLAS
-threads are limited to one during the iteration: CHOLMOD brings its own
-OpenBLAS and two thread pools fighting over two cores double the run time
-(measured at 19.5k points: 9.0 s with one thread, 20.9 s with two).
-
-Block methods were measured against this (benchmarks/modes_solvers.py): a
-block Krylov basis of 40 x 10 vectors built with multi-right-hand-side
-CHOLMOD solves (3.6 ms per column against 27 ms for one) takes 7.9 s at
-19.5k points and still leaves residuals of 4e-6 |H|; block Davidson with
-the exact inverse as preconditioner needs 1800 solves. ARPACK, with about
-2 K + 1 single solves, stays the default.
+SuperLU's with the minimum-degree ordering on ``A^T + A`` otherwise, and
+its solves run on one BLAS thread (docs/DESIGN.md, "The eigensolver").
 """
 
 from __future__ import annotations
@@ -105,9 +96,8 @@ def rigid_motions(points: np.ndarray, labels: np.ndarray, *, tol: float = 1e-8) 
     """Orthonormal basis ``(3N, r)`` of the linearized rigid motions of every
     component (``labels`` gives each point's component). Each component's
     offsets from its centroid are divided by their RMS length first, so that
-    rotations and translations weigh alike at any scale: in the input's units a
-    shape 1e9 across kept its translations 1e-9 below its rotations, under the
-    rank cut `tol`, and three rigid motions stayed in the modes."""
+    rotations and translations weigh alike at any scale (docs/DESIGN.md, "The
+    rigid motions projected out, at any scale")."""
     points = np.asarray(points, dtype=np.float64)
     n = len(points)
     blocks = []
@@ -161,9 +151,7 @@ def factorize(A: sp.spmatrix, backend: str = "auto"):
         return factor, backend
     if backend == "splu":
         try:
-            # A is symmetric positive definite: no pivoting, symmetric mode.
-            # (With SuperLU's default partial pivoting the same factorization
-            # takes 115 s instead of 2.8 s at 58k unknowns.)
+            # A is symmetric positive definite: no pivoting, symmetric mode (docs/DESIGN.md, "The eigensolver")
             lu = spla.splu(
                 sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
             )
@@ -244,18 +232,14 @@ def _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol, *, check=4, round
 
     From one start vector, a Lanczos iteration sees one direction of each
     degenerate eigenspace in exact arithmetic; the others enter only through
-    rounding, and ARPACK may stop before they do: a small round capsule's 18
-    lowest modes came back one partner short, the next mode in its place; a
-    review found more (a pair with neither member complete, so that the values
-    found look distinct; one of a 5-fold eigenspace of an icosphere missing, 6%
-    below the largest value). No test of the values found can tell, so the
-    complement of what was found is looked at: LOBPCG for its lowest value
-    (:func:`_lowest_left`). When that is below the largest eigenspace found,
-    Lanczos runs there for `check` values, those below replace the largest,
-    and the look is repeated, at most `rounds` times (a warning if that was
-    not enough). The look costs 1.6 s on a 20k-point horse (11 s of modes), so
-    :func:`compute_modes` runs it only for shapes that can have a degenerate
-    eigenspace (:func:`may_be_degenerate`).
+    rounding, and ARPACK may stop before they do (docs/DESIGN.md, "Degenerate
+    eigenspaces taken whole"). So the complement of what was found is looked
+    at: LOBPCG for its lowest value (:func:`_lowest_left`). When that is below
+    the largest eigenspace found, Lanczos runs there for `check` values, those
+    below replace the largest, and the look is repeated, at most `rounds` times
+    (a warning if that was not enough). `Z` ``(3N, r)`` are the rigid motions,
+    `vals` ``(k,)`` and `vecs` ``(3N, k)`` the eigenpairs found; returns them
+    with the missed ones in place of the largest.
     """
     k = len(vals)
     for _ in range(rounds):
@@ -349,9 +333,9 @@ def compute_modes(
         pairs): the cut never splits an eigenspace, whose basis the solver
         picks arbitrarily, so that the span of the modes turns with the shape
         (one extra mode is computed to tell).
-    points : (N, 3) float64 or None, default=None
-        Point positions, needed to build the rigid motions; without them the
-        null space is found numerically (slower).
+    points : (N, 3) float64
+        Point positions, needed to build the rigid motions (`None` is an
+        :class:`InputError`).
     rng : int or numpy.random.Generator, default=0
         Seeds the start vector of the iteration: same seed, same modes.
     backend : {"auto", "cholmod", "splu"}, default="auto"
@@ -370,6 +354,31 @@ def compute_modes(
     t0 = time.perf_counter()
     n_modes = check_int(n_modes, "n_modes", 1)
     rng = np.random.default_rng(rng)
+    H, Z, comp, n_comp = _rigid_null_space(H, points)
+    dim, nullity = H.shape[0], Z.shape[1]
+    available = dim - nullity
+    n_modes, dense = _solvable(n_modes, dim, available)
+    hnorm = _spectral_norm(H, rng)
+    n_solve = min(n_modes + 1, available)  # one more, to see the eigenspace at the cut
+    if dense:
+        values, vectors, backend_used = _dense_modes(H, Z, n_solve)
+    else:
+        shift = -1e-7 * hnorm if sigma is None else float(sigma)
+        values, vectors, backend_used = _sparse_modes(H, Z, n_solve, shift, backend, rng, tol,
+                                                      lambda: may_be_degenerate(points, comp, n_comp))
+    values, vectors = _cut_whole(values, vectors, n_modes)
+    residuals = np.linalg.norm(H @ vectors - vectors * values, axis=0)
+    seconds = time.perf_counter() - t0
+    log.info(
+        "modes: %d in %.2f s (%s), lambda %.3g..%.3g, max residual %.1e |H|",
+        len(values), seconds, backend_used, values[0], values[-1], residuals.max() / hnorm,
+    )
+    return Modes(values, vectors, residuals, hnorm, int(n_comp), int(nullity), backend_used, seconds)
+
+
+def _rigid_null_space(H: sp.spmatrix, points):
+    """`H` as CSR ``(3N, 3N)``, checked, and its rigid null space: ``(H, Z (3N, r), comp (N,), n_comp)``,
+    the rigid motions `Z` of every connected component `comp` of its sparsity graph."""
     H = sp.csr_matrix(H)
     dim = H.shape[0]
     if H.shape != (dim, dim) or dim % 3:
@@ -377,13 +386,15 @@ def compute_modes(
     n_comp, comp = csgraph.connected_components(_sparsity_graph(H), directed=False)
     if points is None:
         raise InputError("`points` are needed to remove the rigid motions")
-    Z = rigid_motions(points, comp)
-    nullity = Z.shape[1]
-    available = dim - nullity
+    return H, rigid_motions(points, comp), comp, n_comp
+
+
+def _solvable(n_modes: int, dim: int, available: int) -> tuple[int, bool]:
+    """How many modes are computed of the `available` non-trivial ones of `dim` unknowns, and
+    whether densely: ``(n_modes, dense)``, with a warning where fewer than asked."""
     if n_modes > available - 1:
         log.warning("only %d non-trivial modes exist; computing %d", available, max(available - 1, 1))
         n_modes = max(available - 1, 1)
-    hnorm = _spectral_norm(H, rng)
     # ARPACK wants a Krylov space of 2 k + 1 vectors inside the non-rigid ones; asked for more,
     # it stops with "no shifts could be applied": a shape small enough is solved densely, a
     # larger one gets the modes that fit
@@ -392,34 +403,39 @@ def compute_modes(
         fit = max((available - 3) // 2, 1)
         log.warning("%d modes asked of %d non-trivial ones: the eigensolver computes %d", n_modes, available, fit)
         n_modes = fit
-    # one more, to see the eigenspace at the cut
-    n_solve = min(n_modes + 1, available)
-    if dense:
-        Q = sla.null_space(Z.T)
-        vals, vecs = np.linalg.eigh(Q.T @ (H @ Q))
-        values, vectors = vals[:n_solve], Q @ vecs[:, :n_solve]
-        backend_used = "dense"
-    else:
-        shift = -1e-7 * hnorm if sigma is None else float(sigma)
-        A = (H - shift * sp.eye(dim, format="csr")).tocsc()
-        with threadpool_limits(limits=1, user_api="blas"):
-            solve, backend_used = factorize(A, backend)
-        with _solver_blas_single_threaded():
-            vals, vecs = _lanczos(H, shift, solve, Z, n_solve, rng, tol)
-            if may_be_degenerate(points, comp, n_comp):
-                vals, vecs = _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol)
-        order = np.argsort(vals)
-        values, vectors = vals[order], vecs[:, order]
+    return n_modes, dense
+
+
+def _dense_modes(H: sp.csr_matrix, Z: np.ndarray, n: int):
+    """The `n` lowest eigenpairs of `H` orthogonal to `Z`, by a dense eigendecomposition on the
+    complement of `Z`: ``(values (n,), vectors (3N, n), "dense")``."""
+    Q = sla.null_space(Z.T)
+    vals, vecs = np.linalg.eigh(Q.T @ (H @ Q))
+    return vals[:n], Q @ vecs[:, :n], "dense"
+
+
+def _sparse_modes(H: sp.csr_matrix, Z: np.ndarray, n: int, shift: float, backend: str, rng, tol: float,
+                  search_missed):
+    """The `n` eigenpairs of `H` nearest `shift` orthogonal to `Z` by shift-invert Lanczos, with
+    Lanczos's missed partners searched for when ``search_missed()`` (:func:`may_be_degenerate`):
+    ``(values (n,) ascending, vectors (3N, n), backend)``."""
+    A = (H - shift * sp.eye(H.shape[0], format="csr")).tocsc()
+    with threadpool_limits(limits=1, user_api="blas"):
+        solve, backend_used = factorize(A, backend)
+    with _solver_blas_single_threaded():
+        vals, vecs = _lanczos(H, shift, solve, Z, n, rng, tol)
+        if search_missed():
+            vals, vecs = _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol)
+    order = np.argsort(vals)
+    return vals[order], vecs[:, order], backend_used
+
+
+def _cut_whole(values: np.ndarray, vectors: np.ndarray, n_modes: int):
+    """The first `n_modes` eigenpairs, fewer where the cut would split a degenerate eigenspace
+    (:func:`whole_eigenspaces`), each vector's sign fixed (:func:`_normalize_signs`)."""
     keep = whole_eigenspaces(values, n_modes)
     if keep < n_modes:
         log.info("modes: %d kept of %d, so as not to cut the eigenspace that mode %d shares with mode %d",
                  keep, n_modes, n_modes, n_modes + 1)
     values, vectors = values[:keep], vectors[:, :keep]
-    vectors = _normalize_signs(np.ascontiguousarray(vectors))
-    residuals = np.linalg.norm(H @ vectors - vectors * values, axis=0)
-    seconds = time.perf_counter() - t0
-    log.info(
-        "modes: %d in %.2f s (%s), lambda %.3g..%.3g, max residual %.1e |H|",
-        len(values), seconds, backend_used, values[0], values[-1], residuals.max() / hnorm,
-    )
-    return Modes(values, vectors, residuals, hnorm, int(n_comp), int(nullity), backend_used, seconds)
+    return values, _normalize_signs(np.ascontiguousarray(vectors))

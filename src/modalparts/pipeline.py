@@ -1,16 +1,8 @@
 """decompose(): the one place that chains the stages of the paper.
 
-Deviation from the paper, measured: the initial clustering (Sec. 5.2) is
-driven by the lowest ``cluster_modes=20`` of the ``n_modes`` modes. The
-local error ``l_ij(U)`` summed over all 100 modes with the Eq. 10 weights is
-dominated by the many higher modes, which no piecewise rigid motion fits:
-inside a part the smallest error is then 60% of the largest (capsule chain,
-3 parts), boundaries drift into the joints' necks and the error curve of
-Fig. 4 has no knee. With the 20 lowest modes: synthetic chains and stars
-at 97-99% of their true parts and with the right automatic count (with all
-100: 93-98% at the given count, the automatic count wrong on all five), PSB
-dev 1 - Rand 0.153 against 0.230. All modes are still computed, and the
-span of all of them is what the locally optimized fields of Sec. 6 use.
+The clustering (Sec. 5.2) is driven by the lowest ``cluster_modes=20`` modes, the
+boundary optimization (Sec. 6) by the span of all ``n_modes`` (docs/DESIGN.md,
+"The clustering driven by the 20 lowest modes").
 """
 
 from __future__ import annotations
@@ -176,27 +168,11 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
     return weights, skel
 
 
-def decompose(
-    shape,
-    *,
-    n_modes: int = 70,
-    n_parts: int | None = None,
-    initial_parts: int | None = None,
-    max_parts: int = 20,
-    neighborhood_kind: str = "auto",
-    radius: float | None = None,
-    k: int = 10,
-    max_points: int = 5000,
-    backend: str = "auto",
-    refine: bool = True,
-    hierarchy: bool = True,
-    creases: bool = True,
-    cluster_modes: int | None = 20,
-    count: str = "support",
-    stiffness=None,
-    rigging: bool = True,
-    rng=0,
-) -> Decomposition:
+def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_parts: int | None = None,
+              max_parts: int = 20, neighborhood_kind: str = "auto", radius: float | None = None, k: int = 10,
+              max_points: int = 5000, backend: str = "auto", refine: bool = True, hierarchy: bool = True,
+              creases: bool = True, cluster_modes: int | None = 20, count: str = "support", stiffness=None,
+              rigging: bool = True, rng=0) -> Decomposition:
     """Decompose a shape into near-rigid parts (Sections 4-7 of the paper).
 
     Parameters
@@ -233,7 +209,7 @@ def decompose(
     cluster_modes : int or None, default=20
         How many of the lowest modes drive the clustering (Sec. 5.2);
         ``None`` uses all (the paper). The boundary optimization uses the
-        span of all modes (module docstring).
+        span of all modes (docs/DESIGN.md).
     count : {"support", "knee"}, default="support"
         How the part count is found. ``"support"``: Sec. 5 over-segments,
         Sec. 6.2 and the creases place the boundaries, then adjacent parts
@@ -269,25 +245,7 @@ def decompose(
     t_start = time.perf_counter()
     options = {k: v for k, v in locals().items() if k not in ("shape", "t_start")}
     shape = as_shape(shape)
-    if neighborhood_kind not in KINDS:
-        raise InputError(f"unknown neighborhood kind {neighborhood_kind!r}; choose one of {', '.join(KINDS)}")
-    # parameters are checked before the expensive stages, not after them
-    max_parts = check_int(max_parts, "max_parts", 2)
-    check_int(n_modes, "n_modes", 1)
-    if n_parts is not None:
-        check_int(n_parts, "n_parts", 1)
-    if count not in COUNTS:
-        raise InputError(f"unknown count {count!r}; choose one of {', '.join(COUNTS)}")
-    if not (hierarchy and refine):
-        count = "knee"  # the merge is the support count's hierarchy: without it, Sec. 5 counts
-    if initial_parts is not None:
-        check_int(initial_parts, "initial_parts", 1)
-        if not (hierarchy and refine):
-            raise InputError("initial_parts (--initial-parts) is where the hierarchy starts and needs it: not with "
-                             "hierarchy=False or refine=False (--no-hierarchy, --no-refine); there n_parts is the "
-                             "count")
-    if cluster_modes is not None:
-        check_int(cluster_modes, "cluster_modes", 1)
+    max_parts, count = _checked_options(options)
     groups = pieces(shape) if n_parts is None else [np.arange(len(shape.points))]
     if len(groups) > 1:
         return _by_piece(shape, groups, options, t_start)
@@ -298,82 +256,97 @@ def decompose(
     seed = rng if isinstance(rng, (int, np.integer)) else None
     rng = np.random.default_rng(rng)
     timings = {}
-
-    t = time.perf_counter()
-    prep = prepare(shape, max_points=max_points)
-    for note in prep.notes:
-        log.info("input: %s", note)
-    point_stiffness = None
-    if stiffness is not None:
-        point_stiffness = stiffness_per_point(stiffness, prep.vertex_map, len(prep.points))
-    W = neighborhood(prep.points, prep.faces, kind=neighborhood_kind, radius=radius, k=k, stiffness=point_stiffness)
-    ops = arap_operators(prep.points, W)
-    H = arap_hessian(prep.points, W, ops=ops)
-    timings["hessian"] = time.perf_counter() - t
-    log.info("hessian: %d points, %d nonzeros, %.2f s", len(prep.points), H.nnz, timings["hessian"])
-
+    prep, W, ops, H = _hessian_stage(shape, options, timings)
     log.info("modes: computing %d eigenmodes ...", n_modes)
     modes = compute_modes(H, n_modes, points=prep.points, rng=rng, backend=backend)
     timings["modes"] = modes.seconds
-
-    # the stages after the eigensolve multiply many small matrices: one BLAS
-    # thread each (measured on the cow, 11.7k points, with the other core busy:
-    # the rig 12.7 s with two threads, 2.2 s with one)
+    # one BLAS thread after the eigensolve (docs/DESIGN.md, "One BLAS thread after the eigensolve")
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
-        params = {"n_modes": int(modes.n_modes), "n_parts": n_parts, "initial_parts": initial_parts,
-                  "max_parts": max_parts, "neighborhood": neighborhood_kind, "radius": radius, "k": k,
-                  "max_points": max_points,
-                  "backend": modes.backend, "refine": refine, "hierarchy": hierarchy, "creases": creases,
-                  "cluster_modes": cluster_modes, "count": count,
-                  "stiffness": stiffness is not None, "rigging": rigging, "seed": seed, "version": __version__}
+        params = _parameters(options, modes, max_parts=max_parts, count=count, seed=seed)
         return _after_modes(shape, prep, W, ops, modes, params, timings, t_start)
     finally:
         limiter.restore_original_limits()
 
 
+def _checked_options(options: dict) -> tuple[int, str]:
+    """Check :func:`decompose`'s `options` before the expensive stages; returns
+    ``(max_parts, count)``, `count` ``"knee"`` (Sec. 5's) without the hierarchy."""
+    kind = options["neighborhood_kind"]
+    if kind not in KINDS:
+        raise InputError(f"unknown neighborhood kind {kind!r}; choose one of {', '.join(KINDS)}")
+    max_parts = check_int(options["max_parts"], "max_parts", 2)
+    check_int(options["n_modes"], "n_modes", 1)
+    if options["n_parts"] is not None:
+        check_int(options["n_parts"], "n_parts", 1)
+    count = options["count"]
+    if count not in COUNTS:
+        raise InputError(f"unknown count {count!r}; choose one of {', '.join(COUNTS)}")
+    with_hierarchy = options["hierarchy"] and options["refine"]
+    if not with_hierarchy:
+        count = "knee"  # the merge is the support count's hierarchy: without it, Sec. 5 counts
+    if options["initial_parts"] is not None:
+        check_int(options["initial_parts"], "initial_parts", 1)
+        if not with_hierarchy:
+            raise InputError("initial_parts (--initial-parts) is where the hierarchy starts and needs it: not with "
+                             "hierarchy=False or refine=False (--no-hierarchy, --no-refine); there n_parts is the "
+                             "count")
+    if options["cluster_modes"] is not None:
+        check_int(options["cluster_modes"], "cluster_modes", 1)
+    return max_parts, count
+
+
+def _hessian_stage(shape: Shape, options: dict, timings: dict):
+    """The analysis points (:func:`prepare`), their neighbourhood graph `W` (Eq. 1), the ARAP
+    operators and Hessian `H` (Eq. 7); returns ``(prep, W, ops, H)``, seconds in ``timings["hessian"]``."""
+    t = time.perf_counter()
+    prep = prepare(shape, max_points=options["max_points"])
+    for note in prep.notes:
+        log.info("input: %s", note)
+    point_stiffness = None
+    if options["stiffness"] is not None:
+        point_stiffness = stiffness_per_point(options["stiffness"], prep.vertex_map, len(prep.points))
+    W = neighborhood(prep.points, prep.faces, kind=options["neighborhood_kind"], radius=options["radius"],
+                     k=options["k"], stiffness=point_stiffness)
+    ops = arap_operators(prep.points, W)
+    H = arap_hessian(prep.points, W, ops=ops)
+    timings["hessian"] = time.perf_counter() - t
+    log.info("hessian: %d points, %d nonzeros, %.2f s", len(prep.points), H.nnz, timings["hessian"])
+    return prep, W, ops, H
+
+
+def _parameters(options: dict, modes, *, max_parts: int, count: str, seed) -> dict:
+    """The parameters a :class:`Decomposition` records: :func:`decompose`'s, as used."""
+    o = options
+    return {"n_modes": int(modes.n_modes), "n_parts": o["n_parts"], "initial_parts": o["initial_parts"],
+            "max_parts": max_parts, "neighborhood": o["neighborhood_kind"], "radius": o["radius"], "k": o["k"],
+            "max_points": o["max_points"],
+            "backend": modes.backend, "refine": o["refine"], "hierarchy": o["hierarchy"], "creases": o["creases"],
+            "cluster_modes": o["cluster_modes"], "count": count,
+            "stiffness": o["stiffness"] is not None, "rigging": o["rigging"], "seed": seed, "version": __version__}
+
+
 def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_start: float) -> Decomposition:
     """Sections 5-7 on computed modes (called by :func:`decompose`, with its parameters in `params`)."""
-    n_parts, cluster_modes = params["n_parts"], params["cluster_modes"]
     t = time.perf_counter()
     a, E = articulation(ops, modes.vectors, values=modes.values)
+    cluster_modes = params["cluster_modes"]
     nc = modes.n_modes if cluster_modes is None else min(cluster_modes, modes.n_modes)
     nc = group_end(modes.values, nc)  # a degenerate eigenspace is taken whole
     rigidity = weighted_rigidity(E[:, :nc], a[:nc])
     data = fit_data(prep.points, modes.vectors[:, :nc], a[:nc])
     lengths = _lengths(prep.points, W)
-    counted = None
-    if prep.boundary is not None and prep.boundary.any():
-        # the error curve leaves out the points at an open boundary and their
-        # neighbours: their neighbourhoods are cut, their local errors are
-        # artefacts of the hole, not articulation (a holed PSB 81 chose 10
-        # parts instead of 11 without this)
-        near = prep.boundary | (np.asarray(sp.csr_matrix(W) @ prep.boundary.astype(np.float64)).ravel() > 0)
-        counted = ~near
-    if params["count"] == "support":
-        # every piece of the file is over-segmented as it would be alone
-        start = params.get("initial_parts") or max(OVERSEGMENT * max(int(modes.n_components), 1), n_parts or 0)
-    else:
-        start = n_parts if params.get("initial_parts") is None else params["initial_parts"]
-    cl = cluster(data, rigidity, W, lengths, n_parts=start, max_parts=params["max_parts"], counted=counted)
+    cl = cluster(data, rigidity, W, lengths, n_parts=_initial_count(modes, params), max_parts=params["max_parts"],
+                 counted=_counted(prep, W))
     timings["clustering"] = time.perf_counter() - t
     log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
     stage = _Stage(shape, prep, W, ops, modes, a, nc, data, lengths, timings)
-    if params["count"] == "support":
-        point_labels, boundary, tree, forms, forms_labels = _support_parts(stage, cl, params)
-    else:
-        point_labels, boundary, tree, forms, forms_labels = _knee_parts(stage, cl, params)
+    parts = _support_parts if params["count"] == "support" else _knee_parts
+    point_labels, boundary, tree, forms, forms_labels = parts(stage, cl, params)
     point_labels = _labelled(prep.points, point_labels)
     skin = skel = None
     if params["rigging"]:
-        t = time.perf_counter()
-        if forms is not None:  # only the points whose part changed since are recomputed
-            forms = update_forms(ops, modes.vectors, *forms, forms_labels, point_labels)
-        pw, skel = rig(prep.points, W, modes.vectors, a, point_labels, n_fields=nc, ops=ops, timings=timings,
-                       forms=forms, data=data)
-        skin = _skin(pw, prep.points, prep.vertex_map, shape.points, prep.subsampled)
-        timings["rig"] = time.perf_counter() - t
-        log.info("rig: weights and %d-joint skeleton in %.2f s", len(skel.parents), timings["rig"])
+        skin, skel = _rig_stage(stage, point_labels, forms, forms_labels)
     labels = point_labels[prep.vertex_map]
     flabels = face_labels_from_vertices(shape.faces, labels) if shape.faces is not None else None
     timings["total"] = time.perf_counter() - t_start
@@ -397,6 +370,39 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         parameters=params,
         timings=timings,
     )
+
+
+def _counted(prep: Prepared, W: sp.spmatrix) -> np.ndarray | None:
+    """The points the error curve of Sec. 5.2 counts ``(n,) bool``: all but those at an open
+    boundary and their neighbours, whose cut neighbourhoods make errors of their own
+    (docs/DESIGN.md, "The paper's count, made robust"); None for a closed shape."""
+    if prep.boundary is None or not prep.boundary.any():
+        return None
+    near = prep.boundary | (np.asarray(sp.csr_matrix(W) @ prep.boundary.astype(np.float64)).ravel() > 0)
+    return ~near
+
+
+def _initial_count(modes, params: dict) -> int | None:
+    """Sec. 5's part count: the over-segmentation the merge starts from (``count="support"``, every
+    piece of the file over-segmented as it would be alone), else `initial_parts` or `n_parts`."""
+    if params["count"] == "support":
+        return params.get("initial_parts") or max(OVERSEGMENT * max(int(modes.n_components), 1),
+                                                  params["n_parts"] or 0)
+    return params["n_parts"] if params.get("initial_parts") is None else params["initial_parts"]
+
+
+def _rig_stage(st: _Stage, point_labels: np.ndarray, forms, forms_labels) -> tuple[np.ndarray, Skeleton]:
+    """Sec. 7 on the final parts: skin weights per input vertex ``(N, J) float32`` and the skeleton,
+    seconds in ``timings["rig"]``."""
+    t = time.perf_counter()
+    if forms is not None:  # only the points whose part changed since are recomputed
+        forms = update_forms(st.ops, st.modes.vectors, *forms, forms_labels, point_labels)
+    pw, skel = rig(st.prep.points, st.W, st.modes.vectors, st.a, point_labels, n_fields=st.nc, ops=st.ops,
+                   timings=st.timings, forms=forms, data=st.data)
+    skin = _skin(pw, st.prep.points, st.prep.vertex_map, st.shape.points, st.prep.subsampled)
+    st.timings["rig"] = time.perf_counter() - t
+    log.info("rig: weights and %d-joint skeleton in %.2f s", len(skel.parents), st.timings["rig"])
+    return skin, skel
 
 
 #: at most this many pieces of a file are analysed on their own (the largest);

@@ -108,6 +108,26 @@ def joint_tree(skeleton) -> JointTree:
         raise InputError(f"every joint needs a 'position' [x, y, z]: {exc}") from None
     if heads.shape != (J, 3) or not np.isfinite(heads).all():
         raise InputError(f"joint positions must be J finite [x, y, z], got an array of shape {heads.shape}")
+    parents = _parents(joints)
+    root, roots = _roots(skeleton, parents)
+    children = [[] for _ in range(J)]
+    for k in np.flatnonzero(parents >= 0):
+        children[parents[k]].append(int(k))
+    order = _breadth_first(roots, children)
+    try:
+        parts = np.array([int(j.get("part", k)) for k, j in enumerate(joints)], np.int64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"every joint's 'part' must be an integer: {exc}") from None
+    tails = _tails(joints, heads, parents, children)
+    names = [_sanitize(j.get("name"), k) for k, j in enumerate(joints)]
+    if len(set(names)) < J:
+        names = [n if names.count(n) == 1 else f"{n}_{k}" for k, n in enumerate(names)]
+    return JointTree(heads, tails, parents, parts, order, names, root, roots)
+
+
+def _parents(joints: list) -> np.ndarray:
+    """Each joint's parent index ``(J,) int64``, -1 for a root, checked."""
+    J = len(joints)
     parents = np.empty(J, np.int64)
     for k, jt in enumerate(joints):
         p = jt.get("parent")
@@ -117,17 +137,26 @@ def joint_tree(skeleton) -> JointTree:
             raise InputError(f"joint {k}: parent must be null or another joint's index in [0, {J}), got {p!r}")
         else:
             parents[k] = p
+    return parents
+
+
+def _roots(skeleton: dict, parents: np.ndarray) -> tuple[int, tuple]:
+    """The main root (the skeleton's ``root``, else the first joint without a parent) and every
+    root, the main one first."""
     roots = np.flatnonzero(parents < 0).tolist()
     if not roots:
-        raise InputError(f"a skeleton needs at least one joint with parent null, got none among {J}")
+        raise InputError(f"a skeleton needs at least one joint with parent null, got none among {len(parents)}")
     root = skeleton.get("root", roots[0])
     if root not in roots or isinstance(root, bool):
         raise InputError(f"skeleton 'root' is {root!r} but the joints without a parent are {roots}")
     root = int(root)
-    roots = (root, *(r for r in roots if r != root))
-    children = [[] for _ in range(J)]
-    for k in np.flatnonzero(parents >= 0):
-        children[parents[k]].append(int(k))
+    return root, (root, *(r for r in roots if r != root))
+
+
+def _breadth_first(roots: tuple, children: list) -> np.ndarray:
+    """The joints ``(J,) int64``: the `roots`, then breadth first (every joint after its parent);
+    an :class:`InputError` when the parents form a cycle."""
+    J = len(children)
     order, seen = list(roots), np.zeros(J, bool)
     seen[list(roots)] = True
     for k in order:  # breadth first from every root; grows while iterating
@@ -138,10 +167,12 @@ def joint_tree(skeleton) -> JointTree:
     if len(order) != J:
         lost = np.flatnonzero(~seen).tolist()
         raise InputError(f"the joints' parents form a cycle: joints {lost} never reach a root")
-    try:
-        parts = np.array([int(j.get("part", k)) for k, j in enumerate(joints)], np.int64)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"every joint's 'part' must be an integer: {exc}") from None
+    return np.array(order, np.int64)
+
+
+def _tails(joints: list, heads: np.ndarray, parents: np.ndarray, children: list) -> np.ndarray:
+    """Each bone's far end ``(J, 3)``: the joint's ``tail``, else the mean of its children's
+    heads, else half the parent's bone on."""
     tails = heads.copy()
     for k, jt in enumerate(joints):
         if jt.get("tail") is not None:
@@ -152,10 +183,7 @@ def joint_tree(skeleton) -> JointTree:
             tails[k] = heads[k] + 0.5 * (heads[k] - heads[parents[k]])
     if not np.isfinite(tails).all():
         raise InputError("joint tails must be finite [x, y, z]")
-    names = [_sanitize(j.get("name"), k) for k, j in enumerate(joints)]
-    if len(set(names)) < J:
-        names = [n if names.count(n) == 1 else f"{n}_{k}" for k, n in enumerate(names)]
-    return JointTree(heads, tails, parents, parts, np.array(order, np.int64), names, root, roots)
+    return tails
 
 
 def parse_rotation(text: str) -> tuple[int, np.ndarray, float]:
@@ -546,13 +574,7 @@ def fit_skinned_transforms(rest, posed, weights, start=None, *, rigid: bool = Tr
     A0 = np.asarray(start, dtype=np.float64)
     if A0.shape != (J, 4, 4) or not np.isfinite(A0).all():
         raise InputError(f"`start` should be finite with shape ({J}, 4, 4), shape is {A0.shape}")
-    # centre and scale, so the ridge and the conditioning do not depend on units: x' = (x - c) / s
-    c = P.mean(axis=0)
-    s = float(np.linalg.norm(np.ptp(P, axis=0))) or 1.0
-    x, y = (P - c) / s, (Q - c) / s
-    to_n = np.diag([1 / s, 1 / s, 1 / s, 1.0])
-    to_n[:3, 3] = -c / s
-    from_n = np.linalg.inv(to_n)
+    x, y, to_n, from_n = _unit_frame(P, Q)
     B0 = to_n @ A0 @ from_n
     B = _fit_affine(x, y, w, B0, ridge)
     if rigid:
@@ -561,3 +583,15 @@ def fit_skinned_transforms(rest, posed, weights, start=None, *, rigid: bool = Tr
     err = [np.square(_lbs(x, w, T) - y).sum() for T in (B0, B)]
     best = B if err[1] <= err[0] else B0
     return from_n @ best @ to_n
+
+
+def _unit_frame(P: np.ndarray, Q: np.ndarray):
+    """`P` and `Q` ``(N, 3)`` centred on `P`'s centroid and divided by its bounding-box diagonal,
+    so the ridge and the conditioning do not depend on units, and the ``(4, 4)`` maps to and
+    from that frame: ``(x, y, to_n, from_n)``."""
+    c = P.mean(axis=0)
+    s = float(np.linalg.norm(np.ptp(P, axis=0))) or 1.0
+    x, y = (P - c) / s, (Q - c) / s
+    to_n = np.diag([1 / s, 1 / s, 1 / s, 1.0])
+    to_n[:3, 3] = -c / s
+    return x, y, to_n, np.linalg.inv(to_n)

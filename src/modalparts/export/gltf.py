@@ -150,6 +150,36 @@ def write_rig_glb(path, vertices, faces, skeleton, weights, pose=None) -> None:
     """
     import pygltflib as g
 
+    v, f, tree, w = _checked(vertices, faces, skeleton, weights)
+    J = len(tree.parents)
+    jidx, w4 = skin_attributes(w, tree.root)
+    buf = _Buffers()
+    prim = _primitive(buf, v, f, jidx, w4, J)
+    ibm_acc = _inverse_bind_matrices(buf, tree)
+    nodes, top = _nodes(tree)
+    animations = [] if pose is None else [_pose_animation(buf, tree, pose)]
+    gltf = g.GLTF2(
+        asset=g.Asset(version="2.0", generator="modalparts"),
+        scene=0,
+        scenes=[g.Scene(nodes=[0, top])],
+        nodes=nodes,
+        meshes=[g.Mesh(name="shape", primitives=[prim])],
+        skins=[g.Skin(name="parts", joints=list(range(1, J + 1)), skeleton=top, inverseBindMatrices=ibm_acc)],
+        accessors=buf.accessors,
+        bufferViews=buf.views,
+        buffers=[g.Buffer(byteLength=len(buf.blob))],
+        animations=animations,
+    )
+    gltf.set_binary_blob(bytes(buf.blob))
+    data = gltf.save_to_bytes()
+    with open(path, "wb") as fh:
+        for chunk in data:
+            fh.write(chunk)
+
+
+def _checked(vertices, faces, skeleton, weights):
+    """:func:`write_rig_glb`'s inputs checked: ``(vertices (N, 3) float64, faces (F, 3) int or None,
+    JointTree, weights (N, J) float64)``."""
     v = np.asarray(vertices, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0 or not np.isfinite(v).all():
         raise InputError(f"`vertices` should be finite with shape (N, 3), N >= 1, shape is {v.shape}")
@@ -158,46 +188,72 @@ def write_rig_glb(path, vertices, faces, skeleton, weights, pose=None) -> None:
     w = check_weights(weights, len(v), J)
     if J > 65536:
         raise InputError(f"glTF JOINTS_0 holds at most 65536 joints, the skeleton has {J}")
+    f = None
     if faces is not None:
         f = np.asarray(faces)
         if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
             raise InputError(f"`faces` should be integers with shape (F, 3), got {f.dtype} {f.shape}")
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             raise InputError(f"`faces` index vertices in [{f.min()}, {f.max()}] but there are {len(v)}")
-    jidx, w4 = skin_attributes(w, tree.root)
+    return v, f, tree, w
 
-    blob, views, accessors = bytearray(), [], []
 
-    def add(data: np.ndarray, component: int, kind: str, target: int | None, minmax: bool = False) -> int:
+class _Buffers:
+    """The binary chunk, its buffer views and their accessors, filled one array at a time."""
+
+    def __init__(self):
+        self.blob, self.views, self.accessors = bytearray(), [], []
+
+    def add(self, data: np.ndarray, component: int, kind: str, target: int | None, minmax: bool = False) -> int:
+        """Append `data` as a buffer view with one accessor; returns the accessor's index."""
+        import pygltflib as g
+
         raw = np.ascontiguousarray(data).tobytes()
-        views.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=len(raw), target=target))
-        blob.extend(_pad4(raw))
-        acc = g.Accessor(bufferView=len(views) - 1, componentType=component, count=len(data), type=kind)
+        self.views.append(g.BufferView(buffer=0, byteOffset=len(self.blob), byteLength=len(raw), target=target))
+        self.blob.extend(_pad4(raw))
+        acc = g.Accessor(bufferView=len(self.views) - 1, componentType=component, count=len(data), type=kind)
         if minmax:  # exact: float32 values are doubles too, integers stay integers
             cast = int if np.issubdtype(data.dtype, np.integer) else float
             acc.min = [cast(x) for x in np.atleast_1d(data.min(axis=0))]
             acc.max = [cast(x) for x in np.atleast_1d(data.max(axis=0))]
-        accessors.append(acc)
-        return len(accessors) - 1
+        self.accessors.append(acc)
+        return len(self.accessors) - 1
 
-    pos = v.astype(np.float32)
-    attrs = g.Attributes(POSITION=add(pos, g.FLOAT, g.VEC3, g.ARRAY_BUFFER, minmax=True))
-    if faces is not None:
-        attrs.NORMAL = add(vertex_normals(v, f).astype(np.float32), g.FLOAT, g.VEC3, g.ARRAY_BUFFER)
+
+def _primitive(buf: _Buffers, v: np.ndarray, f, jidx: np.ndarray, w4: np.ndarray, J: int):
+    """The mesh's one primitive: POSITION, NORMAL (with faces), JOINTS_0, WEIGHTS_0 and the
+    triangles' indices, or POINTS without faces."""
+    import pygltflib as g
+
+    attrs = g.Attributes(POSITION=buf.add(v.astype(np.float32), g.FLOAT, g.VEC3, g.ARRAY_BUFFER, minmax=True))
+    if f is not None:
+        attrs.NORMAL = buf.add(vertex_normals(v, f).astype(np.float32), g.FLOAT, g.VEC3, g.ARRAY_BUFFER)
     jtype = (np.uint8, g.UNSIGNED_BYTE) if J <= 256 else (np.uint16, g.UNSIGNED_SHORT)
-    attrs.JOINTS_0 = add(jidx.astype(jtype[0]), jtype[1], g.VEC4, g.ARRAY_BUFFER)
-    attrs.WEIGHTS_0 = add(w4, g.FLOAT, g.VEC4, g.ARRAY_BUFFER)
-    if faces is not None:
-        prim = g.Primitive(attributes=attrs, mode=g.TRIANGLES,
-                           indices=add(f.reshape(-1).astype(np.uint32), g.UNSIGNED_INT, g.SCALAR,
-                                       g.ELEMENT_ARRAY_BUFFER, minmax=True))
-    else:
-        prim = g.Primitive(attributes=attrs, mode=g.POINTS)
-    # inverse bind matrices: the bind pose has no rotation, so inv(T(h_j)) = T(-h_j); column-major
+    attrs.JOINTS_0 = buf.add(jidx.astype(jtype[0]), jtype[1], g.VEC4, g.ARRAY_BUFFER)
+    attrs.WEIGHTS_0 = buf.add(w4, g.FLOAT, g.VEC4, g.ARRAY_BUFFER)
+    if f is None:
+        return g.Primitive(attributes=attrs, mode=g.POINTS)
+    indices = buf.add(f.reshape(-1).astype(np.uint32), g.UNSIGNED_INT, g.SCALAR, g.ELEMENT_ARRAY_BUFFER, minmax=True)
+    return g.Primitive(attributes=attrs, mode=g.TRIANGLES, indices=indices)
+
+
+def _inverse_bind_matrices(buf: _Buffers, tree) -> int:
+    """The skin's inverse bind matrices, ``T(-h_j)`` (the bind pose has no rotation), column-major;
+    returns their accessor."""
+    import pygltflib as g
+
+    J = len(tree.parents)
     ibm = np.broadcast_to(np.eye(4), (J, 4, 4)).copy()
     ibm[:, :3, 3] = -tree.heads
-    ibm_acc = add(np.swapaxes(ibm, 1, 2).reshape(J, 16).astype(np.float32), g.FLOAT, g.MAT4, None)
+    return buf.add(np.swapaxes(ibm, 1, 2).reshape(J, 16).astype(np.float32), g.FLOAT, g.MAT4, None)
 
+
+def _nodes(tree) -> tuple[list, int]:
+    """Node 0 the mesh, node ``j + 1`` joint ``j`` (translation from its parent), with several roots
+    an ``armature`` node over them; returns ``(nodes, top)``, `top` the skin's common root."""
+    import pygltflib as g
+
+    J = len(tree.parents)
     children = [[] for _ in range(J)]
     for j in tree.order[len(tree.roots):]:  # the roots come first
         children[tree.parents[j]].append(int(j) + 1)
@@ -212,32 +268,21 @@ def write_rig_glb(path, vertices, faces, skeleton, weights, pose=None) -> None:
         top = len(nodes)
         name = "armature" if "armature" not in tree.names else "armature_"
         nodes.append(g.Node(name=name, children=[int(r) + 1 for r in tree.roots]))
-    animations = []
-    if pose is not None:
-        t, q = _pose_trs(tree, pose)
-        time_acc = add(np.zeros(1, np.float32), g.FLOAT, g.SCALAR, None, minmax=True)
-        samplers, channels = [], []
-        for j in range(J):
-            for value, kind, path_ in ((t[j], g.VEC3, "translation"), (q[j], g.VEC4, "rotation")):
-                samplers.append(g.AnimationSampler(input=time_acc, output=add(value[None].astype(np.float32), g.FLOAT,
-                                                                               kind, None), interpolation="LINEAR"))
-                channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
-                                                   target=g.AnimationChannelTarget(node=j + 1, path=path_)))
-        animations = [g.Animation(name="pose", samplers=samplers, channels=channels)]
-    gltf = g.GLTF2(
-        asset=g.Asset(version="2.0", generator="modalparts"),
-        scene=0,
-        scenes=[g.Scene(nodes=[0, top])],
-        nodes=nodes,
-        meshes=[g.Mesh(name="shape", primitives=[prim])],
-        skins=[g.Skin(name="parts", joints=list(range(1, J + 1)), skeleton=top, inverseBindMatrices=ibm_acc)],
-        accessors=accessors,
-        bufferViews=views,
-        buffers=[g.Buffer(byteLength=len(blob))],
-        animations=animations,
-    )
-    gltf.set_binary_blob(bytes(blob))
-    data = gltf.save_to_bytes()
-    with open(path, "wb") as fh:
-        for chunk in data:
-            fh.write(chunk)
+    return nodes, top
+
+
+def _pose_animation(buf: _Buffers, tree, pose):
+    """The animation ``pose``: one keyframe at time 0 setting every joint node's translation and
+    rotation to play `pose` ``(J, 4, 4)``."""
+    import pygltflib as g
+
+    t, q = _pose_trs(tree, pose)
+    time_acc = buf.add(np.zeros(1, np.float32), g.FLOAT, g.SCALAR, None, minmax=True)
+    samplers, channels = [], []
+    for j in range(len(tree.parents)):
+        for value, kind, path_ in ((t[j], g.VEC3, "translation"), (q[j], g.VEC4, "rotation")):
+            output = buf.add(value[None].astype(np.float32), g.FLOAT, kind, None)
+            samplers.append(g.AnimationSampler(input=time_acc, output=output, interpolation="LINEAR"))
+            channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
+                                               target=g.AnimationChannelTarget(node=j + 1, path=path_)))
+    return g.Animation(name="pose", samplers=samplers, channels=channels)
