@@ -210,9 +210,7 @@ def lloyd(
     """Lloyd relaxation of a segmentation under the local errors (Eq. 12).
 
     Each step fits every part's linearized rigid motions, then moves every
-    point to the part that fits it best (keeping parts connected). (Fitting
-    each part to its points far from the boundary, or to its best-fitting
-    half, was measured and is worse: 72-80% on the synthetic shapes.)
+    point to the part that fits it best (keeping parts connected).
 
     Returns ``(labels, seeds, errors)`` with ``errors`` each point's error
     against its own part.
@@ -251,27 +249,21 @@ def choose_count(counts: np.ndarray, peak_error: np.ndarray, *, occam: float = 0
     fall goes on into n; otherwise the count after a single steep step would
     share its credit).
 
-    The paper's curvature is ``d[n] - d[n+1]``, the second difference. Two
-    changes, each measured:
+    The paper's curvature is ``d[n] - d[n+1]``; the two-count fall puts the knee at the end of a
+    fall spread over two counts, and ``occam`` gives a near tie to fewer parts (docs/DESIGN.md,
+    "The paper's count, made robust"). Ties go to the smaller count. When no score reaches
+    `min_knee` the curve has no knee and the first count is returned (one part per piece).
 
-    - When the fall is spread over two consecutive counts, the second
-      difference peaks at the larger step, which may be the first, and the
-      count is one short (the horse's pose 6 chose 6 parts, its other poses 7).
-      Scoring the fall of the last two counts too, at 1.2 times their mean,
-      moves the peak to the end of the fall.
-    - A knee at a count n costs ``occam * log(n)``: halving every part of a
-      capsule chain gives a second knee about as sharp as the true one, and
-      the simpler decomposition should win a near tie. 0.07-0.1 choose the
-      true count on all 13 synthetic shapes of ``benchmarks/counts.py``; 0.05
-      doubles a bent chain, 0.15 halves a chain of 6.
+    Parameters
+    ----------
+    counts : (M,) int64   the part counts, increasing
+    peak_error : (M,) float64   the error curve (Fig. 4)
+    occam : float, default=0.1   what a knee at count n costs, per ``log(n)``
+    min_knee : float, default=0.1   the lowest score that is a knee
 
-    Ties go to the smaller count.
-
-    A curve without a knee has no count: when no score reaches `min_knee`
-    the first count is returned (one part per piece of the shape). A sphere's
-    error falls evenly with the count (best score 0.015) and it was cut into
-    12 parts; the weakest knee of the PSB, horse and rig models scores 0.23
-    (the teddy), the others 0.5-1.9.
+    Returns
+    -------
+    ``(count, score)``: the chosen count and the (M,) float64 knee scores (NaN at the ends).
     """
     y = np.log(np.maximum(peak_error, 1e-300))
     score = np.full(len(y), np.nan)
@@ -304,8 +296,19 @@ def _new_seed(cand, rigidity, lengths, allowed, *, rule="deepest"):
     return idx[best][np.argmin(rigidity[idx[best]])]
 
 
-def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule, quantile, backward,
-           counted, restarts=True):
+def _split_off(labels: np.ndarray, seeds: np.ndarray, new: int, lengths: sp.csr_matrix):
+    """Region growing of a new seed: the part `new` falls in gives it the share of its points nearer
+    (along `lengths`) to `new` than to the part's seed, a new part J; the others are kept, so each count
+    continues the previous one. Returns the (N,) labels and the (J+1,) seeds."""
+    old = labels[new]
+    pair = _grow(np.array([seeds[old], new]), lengths, labels == old)
+    labels = labels.copy()
+    labels[pair == 1] = len(seeds)
+    return labels, np.append(seeds, new)
+
+
+def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, counted, n_min, top, iterations, seed_rule, quantile,
+           backward, restarts=True):
     """Greedy seeding over the part counts ``len(seeds) .. top``: a list of
     ``(count, labels, seeds, errors)``; with `backward`, improved by
     :func:`_merge_sweep`."""
@@ -331,15 +334,7 @@ def _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iteration
         if not cand.any():
             break
         new = _new_seed(cand, rigidity, lsub, allowed_mask, rule=seed_rule)
-        # the new part starts as the share of its old part nearer to it than to
-        # the old part's seed; the rest of the segmentation is kept (a
-        # continuation of the previous count, not a regrowth from scratch)
-        old = labels[new]
-        inside = labels == old
-        pair = _grow(np.array([seeds[old], new]), lsub, inside)
-        labels = labels.copy()
-        labels[pair == 1] = len(seeds)
-        seeds = np.append(seeds, new)
+        labels, seeds = _split_off(labels, seeds, new, lsub)
         greedy = np.append(greedy, new)
     if not backward:
         return results
@@ -352,11 +347,8 @@ def _merge_sweep(data, graph, allowed_mask, results, n_min, iterations, quantile
     union fits best (lowest `quantile` error after the merge), relaxed by
     Lloyd; of the two, the one with the lower `quantile` error is kept.
 
-    The forward (splitting) pass alone leaves local minima at some counts,
-    bumps in the error curve that the curvature of Fig. 4 reads as knees;
-    measured on PSB 1: a bad 11-part result put the count at 12, and 5 under
-    any perturbation. With the backward pass the curve of every count is the
-    better of two paths.
+    The forward pass alone leaves local minima, bumps that Fig. 4's curvature reads as knees
+    (docs/DESIGN.md, "The paper's count, made robust").
     """
     by_count = {r[0]: r for r in results}
     counts = sorted(by_count)
@@ -399,61 +391,36 @@ def cluster(
     restarts: bool = True,
     min_knee: float | None = 0.1,
 ) -> Clustering:
-    """Greedy seeding, region growing and Lloyd iterations (Sec. 5.2).
+    """Greedy seeding, region growing and Lloyd iterations over the part counts, and the knee (Sec. 5.2).
 
     Parameters
     ----------
-    data : FitData
-        Fields and weights (:func:`modalparts.rigid_fit.fit_data`).
-    rigidity : (N,) float64
-        ``E_i(U)`` (Eq. 11 over Eq. 8): where seeds go.
-    graph : (N, N) sparse
-        Neighbourhood graph (its pattern is used).
-    lengths : (N, N) sparse
-        The same graph with edge lengths, for region growing.
-    n_parts : int or None, default=None
-        Part count; ``None`` chooses it from the error curve (Fig. 4).
-    max_parts : int, default=20
-        Largest count tried when choosing automatically.
-    iterations : int, default=8
-        Lloyd iterations per count.
-    allowed : (N,) bool or None
-        Cluster only these points (the others get label -1).
+    data : FitData   fields and weights (:func:`modalparts.rigid_fit.fit_data`)
+    rigidity : (N,) float64   ``E_i(U)`` (Eq. 11 over Eq. 8): where seeds go
+    graph, lengths : (N, N) sparse   the neighbourhood graph (its pattern) and its edge lengths (region growing)
+    n_parts : int or None, default=None   part count; ``None`` chooses it from the error curve (Fig. 4)
+    max_parts : int, default=20   largest count tried when choosing automatically
+    iterations : int, default=8   Lloyd iterations per count
+    allowed : (N,) bool or None   cluster only these points (the others get label -1)
     seed_rule : {"deepest", "rigid"}, default="deepest"
-        Where a new seed goes among the points with an above-average error:
-        ``"rigid"`` is the paper's rule, the smallest local rigidity error
-        ``E_i(U)``; ``"deepest"`` takes the point farthest (along the graph)
-        from every point with a below-average error, the middle of the worst
-        explained region, ties broken by ``E_i(U)``. The default deviates from
-        the paper because ``E_i(U)``, summed over 100 modes with the Eq. 10
-        weights, is dominated by the many higher modes and is nearly flat
-        inside limbs (lowest at free ends), so the paper's rule sends seeds
-        to the tips.
+        Where a new seed goes among the points with an above-average error: ``"rigid"``, the paper's, at the
+        smallest ``E_i(U)``; ``"deepest"`` at the point farthest along the graph from every below-average one,
+        ties broken by ``E_i(U)`` (lowest at free ends: the paper's rule sends seeds to the tips).
     coarse : int or None, default=4000
-        With more points than 1.5 x this, the sweep over part counts runs on
-        a well-spread subsample of this size and only the chosen count is
-        relaxed on every point; ``None`` sweeps at full resolution. The error
-        curve is then the subsample's.
+        With more points than 1.5 x this, the sweep (and the error curve) runs on a well-spread subsample
+        of this size and only the chosen count is relaxed on every point; ``None``: at full resolution.
     error_quantile : float, default=0.99
-        The curve of Fig. 4 plots this quantile of the points' errors
-        ``l_i(U)``; 1.0 is the paper's maximum. The maximum is one point's
-        value and jumps when a single thin feature (an ear, a finger tip) is
-        cut off; the 99th percentile keeps the knee of the curve where the
-        articulation is. Measured: correct counts on 11 of 12 synthetic
-        shapes (10 with the maximum), PSB dev 0.153 (0.160), with the
-        paper's count rule (see :func:`choose_count` for today's).
+        The quantile of the points' errors ``l_i(U)`` that Fig. 4 plots; 1.0 is the paper's maximum,
+        which jumps when one thin feature is cut off (docs/DESIGN.md, "The paper's count, made robust").
     counted : (N,) bool or None
-        The points whose errors make the curve of Fig. 4 and decide, in the
-        backward pass, which merge is kept (default: every allowed point);
-        the clustering itself still covers every point.
+        The points whose errors make the curve and decide, in the backward pass, which merge is kept
+        (default: every allowed point); the clustering still covers every point.
     restarts : bool, default=True
-        At every count, also relax the parts grown from the greedy seeds'
-        own motions and keep the better (Lloyd stops in local minima);
-        ``False`` halves the cost.
+        At every count also relax the parts grown from the greedy seeds' own motions and keep the better
+        (Lloyd stops in local minima); ``False`` halves the cost.
     min_knee : float or None, default=0.1
-        With the automatic count, a curve whose best knee scores less keeps its
-        first count, one part per piece (:func:`choose_count`); None always
-        takes the best knee.
+        With the automatic count, a curve whose best knee scores less keeps its first count, one part
+        per piece (:func:`choose_count`); None always takes the best knee.
 
     Returns
     -------
@@ -461,87 +428,115 @@ def cluster(
     """
     if not 0.0 < float(error_quantile) <= 1.0:
         raise InputError(f"`error_quantile` must be in (0, 1], got {error_quantile!r}")
-    n = len(rigidity)
     if allowed is not None and not np.all(allowed):
-        # a region (Sec. 6.2-6.3): cluster the region's own subproblem, so the
-        # cost follows the region's size, not the shape's
-        idx = np.flatnonzero(allowed)
-        graph, lengths = sp.csr_matrix(graph), sp.csr_matrix(lengths)
-        c = cluster(data.take(idx), rigidity[idx], graph[idx][:, idx], lengths[idx][:, idx], n_parts=n_parts,
-                    max_parts=max_parts, iterations=iterations, seed_rule=seed_rule, coarse=coarse,
-                    error_quantile=error_quantile, counted=None if counted is None else counted[idx],
-                    restarts=restarts, min_knee=min_knee)
-
-        def lift(x, fill):
-            out = np.full(n, fill, dtype=x.dtype)
-            out[idx] = x
-            return out
-
-        cand = {k: lift(v, -1) for k, v in c.candidates.items()}
-        return Clustering(lift(c.labels, -1), idx[c.seeds], c.n_parts, c.counts, c.peak_error, c.curvature,
-                          lift(c.errors, np.nan), cand)
+        return _cluster_region(data, rigidity, graph, lengths, np.flatnonzero(allowed), n_parts=n_parts,
+                               max_parts=max_parts, iterations=iterations, seed_rule=seed_rule, coarse=coarse,
+                               error_quantile=error_quantile, counted=counted, restarts=restarts, min_knee=min_knee)
+    n = len(rigidity)
     allowed_mask = np.ones(n, bool) if allowed is None else np.asarray(allowed, bool)
     counted = allowed_mask.copy() if counted is None else allowed_mask & np.asarray(counted, bool)
     if not counted.any():
         counted = allowed_mask.copy()
     sub = graph.multiply(allowed_mask[:, None]).multiply(allowed_mask[None, :]).tocsr()
-    n_comp, comp = csgraph.connected_components(sub, directed=False)
-    comps = np.unique(comp[allowed_mask])
-    # one seed per component: its most rigid point
-    order = np.lexsort((rigidity, comp))
-    order = order[allowed_mask[order]]
-    first = np.ones(len(order), bool)
-    first[1:] = comp[order][1:] != comp[order][:-1]
-    seeds = order[first]
-    n_min = len(comps)
-    if n_parts is not None:
-        n_parts = check_int(n_parts, "n_parts", 1)
-        if n_parts > allowed_mask.sum():
-            raise InputError(f"`n_parts`={n_parts} exceeds the {int(allowed_mask.sum())} points")
-        if n_parts < n_min:
-            log.warning("the shape has %d pieces; using %d parts instead of %d", n_min, n_min, n_parts)
-        target = max(n_parts, n_min)
-        top = target
-    else:
-        top = max(max_parts, n_min + 2)
-    top = int(min(top, allowed_mask.sum()))
+    seeds = _component_seeds(rigidity, sub, allowed_mask)
+    n_min = len(seeds)
+    top = _top_count(n_parts, max_parts, n_min, int(allowed_mask.sum()))
     lsub = lengths.multiply(allowed_mask[:, None]).multiply(allowed_mask[None, :]).tocsr()
-    n_allowed = int(allowed_mask.sum())
-    if coarse is not None and n_allowed > 1.5 * coarse:
-        # the sweep over part counts runs on a well-spread subsample (one
-        # point per cell of a geodesic Voronoi partition, cells adjacent when
-        # their points are); the chosen count is then relaxed at full resolution
-        sample = np.flatnonzero(allowed_mask)[spread_sample(data.P[allowed_mask], coarse)]
-        cell = _grow(sample, lsub, allowed_mask)
-        ce = label_pairs(cell, *_edge_list(sub))
-        m = len(sample)
-        cg = sp.coo_matrix((np.ones(len(ce)), (ce[:, 0], ce[:, 1])), shape=(m, m))
-        cg = (cg + cg.T).tocsr()
-        dl = np.linalg.norm(data.P[sample][ce[:, 0]] - data.P[sample][ce[:, 1]], axis=1)
-        cl = sp.coo_matrix((np.maximum(dl, 1e-300), (ce[:, 0], ce[:, 1])), shape=(m, m))
-        cl = (cl + cl.T).tocsr()
-        cdata = FitData(data.Q[sample], data.Rk[sample], data.unorm[sample], data.a, data.P[sample], data.U[sample])
-        cseeds = cell[seeds]
-        csub = counted[sample] if counted[sample].any() else np.ones(m, bool)
-        results = _sweep(cdata, rigidity[sample], cg, cl, np.ones(m, bool), cseeds, n_min, top, iterations, seed_rule,
-                         error_quantile, n_parts is None, csub, restarts)
-    else:
-        results = _sweep(data, rigidity, sub, lsub, allowed_mask, seeds, n_min, top, iterations, seed_rule,
-                         error_quantile, n_parts is None, counted, restarts)
-        sample = None
+    problem = (data, rigidity, sub, lsub, allowed_mask, seeds, counted)  # what the sweep runs on
+    sample = cell = None
+    if coarse is not None and int(allowed_mask.sum()) > 1.5 * coarse:
+        sample, cell, problem = _coarse_problem(*problem, coarse)
+    results = _sweep(*problem, n_min, top, iterations, seed_rule, error_quantile, n_parts is None, restarts)
+    curve = problem[-1]
     counts = np.array([r[0] for r in results])
-    curve = csub if sample is not None else counted
     peak_error = np.array([_peak(r[3], r[1], curve, error_quantile) for r in results])
     best, curv = choose_count(counts, peak_error, min_knee=-np.inf if min_knee is None else min_knee)
     chosen = best if n_parts is None else int(counts[-1])
-    k = int(np.flatnonzero(counts == chosen)[0])
-    if sample is None:
-        candidates = {r[0]: r[1] for r in results}
-        _, labels, seeds, err = results[k]
-    else:
-        # carry the subsample's labels to every point through its cell,
-        # then relax the chosen count at full resolution
-        candidates = {r[0]: np.where(cell >= 0, r[1][np.maximum(cell, 0)], -1) for r in results}
-        labels, seeds = candidates[chosen], sample[results[k][2]]
-        labels, seeds, err = lloyd(data, labels, seeds, sub, iterations=iterations, allowed=allowed_mask)
+    labels, seeds, err, candidates = _chosen_result(data, results, chosen, sample, cell, sub, allowed_mask,
+                                                    iterations)
     return Clustering(labels, seeds, int(chosen), counts, peak_error, curv, err, candidates)
+
+
+def _cluster_region(data: FitData, rigidity: np.ndarray, graph: sp.spmatrix, lengths: sp.spmatrix,
+                    idx: np.ndarray, *, counted: np.ndarray | None, **options) -> Clustering:
+    """:func:`cluster` of the points `idx` ((n,) int64) as a problem of their own, lifted back
+    to all N points (labels -1 and errors NaN elsewhere): a region's cost follows its size (Sec. 6.2-6.3)."""
+    n = len(rigidity)
+    graph, lengths = sp.csr_matrix(graph), sp.csr_matrix(lengths)
+    c = cluster(data.take(idx), rigidity[idx], graph[idx][:, idx], lengths[idx][:, idx],
+                counted=None if counted is None else counted[idx], **options)
+
+    def lift(x, fill):
+        out = np.full(n, fill, dtype=x.dtype)
+        out[idx] = x
+        return out
+
+    cand = {k: lift(v, -1) for k, v in c.candidates.items()}
+    return Clustering(lift(c.labels, -1), idx[c.seeds], c.n_parts, c.counts, c.peak_error, c.curvature,
+                      lift(c.errors, np.nan), cand)
+
+
+def _component_seeds(rigidity: np.ndarray, graph: sp.csr_matrix, allowed: np.ndarray) -> np.ndarray:
+    """The first seeds (Sec. 5.2): one per connected piece of the allowed points, its most rigid
+    point (smallest `rigidity`, (N,)); (pieces,) int64, in the order of the pieces' labels."""
+    _, comp = csgraph.connected_components(graph, directed=False)
+    order = np.lexsort((rigidity, comp))
+    order = order[allowed[order]]
+    first = np.ones(len(order), bool)
+    first[1:] = comp[order][1:] != comp[order][:-1]
+    return order[first]
+
+
+def _top_count(n_parts: int | None, max_parts: int, n_min: int, n_allowed: int) -> int:
+    """The largest part count the sweep tries: `n_parts` (checked, at least the `n_min` pieces),
+    or with ``None`` `max_parts` (at least two above the pieces); at most `n_allowed` points."""
+    if n_parts is not None:
+        n_parts = check_int(n_parts, "n_parts", 1)
+        if n_parts > n_allowed:
+            raise InputError(f"`n_parts`={n_parts} exceeds the {n_allowed} points")
+        if n_parts < n_min:
+            log.warning("the shape has %d pieces; using %d parts instead of %d", n_min, n_min, n_parts)
+        top = max(n_parts, n_min)
+    else:
+        top = max(max_parts, n_min + 2)
+    return int(min(top, n_allowed))
+
+
+def _coarse_problem(data: FitData, rigidity: np.ndarray, graph: sp.csr_matrix, lengths: sp.csr_matrix,
+                    allowed: np.ndarray, seeds: np.ndarray, counted: np.ndarray, coarse: int):
+    """The sweep's problem on a subsample: `coarse` well-spread allowed points, each the centre of a
+    geodesic Voronoi cell, cells adjacent when their points are.
+
+    Returns ``(sample, cell, problem)``: the (m,) points, the (N,) cell of every point (-1 outside
+    `allowed`), and the arguments of :func:`cluster`'s problem on the cells: FitData, (m,) rigidity,
+    (m, m) graph and edge lengths, (m,) allowed (all), the seeds' cells, (m,) counted.
+    """
+    sample = np.flatnonzero(allowed)[spread_sample(data.P[allowed], coarse)]
+    cell = _grow(sample, lengths, allowed)
+    ce = label_pairs(cell, *_edge_list(graph))
+    m = len(sample)
+    cg = sp.coo_matrix((np.ones(len(ce)), (ce[:, 0], ce[:, 1])), shape=(m, m))
+    cg = (cg + cg.T).tocsr()
+    dl = np.linalg.norm(data.P[sample][ce[:, 0]] - data.P[sample][ce[:, 1]], axis=1)
+    cl = sp.coo_matrix((np.maximum(dl, 1e-300), (ce[:, 0], ce[:, 1])), shape=(m, m))
+    cl = (cl + cl.T).tocsr()
+    cdata = FitData(data.Q[sample], data.Rk[sample], data.unorm[sample], data.a, data.P[sample], data.U[sample])
+    curve = counted[sample] if counted[sample].any() else np.ones(m, bool)
+    return sample, cell, (cdata, rigidity[sample], cg, cl, np.ones(m, bool), cell[seeds], curve)
+
+
+def _chosen_result(data: FitData, results: list, chosen: int, sample: np.ndarray | None, cell: np.ndarray | None,
+                   graph: sp.csr_matrix, allowed: np.ndarray, iterations: int):
+    """The sweep's result at the `chosen` count on every point: ``(labels, seeds, errors, candidates)``.
+
+    After a sweep on the subsample (`sample`, `cell` from :func:`_coarse_problem`), every count's
+    labels go to every point through its cell and the chosen count is relaxed at full resolution.
+    """
+    k = int(np.flatnonzero(np.array([r[0] for r in results]) == chosen)[0])
+    if sample is None:
+        _, labels, seeds, err = results[k]
+        return labels, seeds, err, {r[0]: r[1] for r in results}
+    candidates = {r[0]: np.where(cell >= 0, r[1][np.maximum(cell, 0)], -1) for r in results}
+    labels, seeds = candidates[chosen], sample[results[k][2]]
+    labels, seeds, err = lloyd(data, labels, seeds, graph, iterations=iterations, allowed=allowed)
+    return labels, seeds, err, candidates

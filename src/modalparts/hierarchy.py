@@ -9,7 +9,7 @@ its clustering keeps it whole, when it is smaller than `min_points`, or at
 `max_depth`; also (not in the paper) when its softest field bends it all
 along (no joint) or its split does not stiffen it (the *gain*). Then adjacent
 leaves whose union would be a leaf are merged (not in the paper either);
-:func:`hierarchical_refinement` says why.
+docs/DESIGN.md, "Hierarchical refinement's stops", says why.
 """
 
 from __future__ import annotations
@@ -80,14 +80,9 @@ def refine_part(
     eigenvalue of Eq. 13 among the region's fields that are not rigid on it.
 
     Fields rigid on the region up to `rigid_share` of their norm
-    (:func:`modalparts.rigid_fit.nonrigid_fraction`) are dropped: a
-    combination of global modes can move the region rigidly and put its
-    deformation just outside, so that its energy in ``H_I`` comes only from
-    the edges that leave the region; it says nothing about a partition of
-    the region (the relative cut of :mod:`modalparts.local_modes` misses
-    them: on PSB's teddy the body's softest fields, at 0.004-0.07
-    ``lambda_1``, were such, and so were the four at 0.3-1.2 ``lambda_1`` of
-    the horse's part holding its legs, and the limb star's body's). With
+    (:func:`modalparts.rigid_fit.nonrigid_fraction`) are dropped: their energy
+    in ``H_I`` comes only from the edges that leave the region (docs/DESIGN.md,
+    "Hierarchical refinement's stops"). With
     `stop`, a region whose ``kappa1`` exceeds it is returned whole; so is,
     with `max_participation`, a region whose softest field deforms more than
     that share of its points (:func:`modalparts.articulation.participation`:
@@ -109,8 +104,8 @@ def refine_part(
         return np.where(region, 0, -1), kappa1
     data = fit_data(points, lf.fields, lf.articulation)
     rig = lf.rigidity @ lf.articulation
-    # a region's split has its own tests (the gain, the participation): no knee rule here (with it,
-    # PSB 1 as a cloud lost a split and scored 0.163 against the humans instead of 0.111)
+    # a region's split has its own tests (the gain, the participation): no knee rule here
+    # (docs/DESIGN.md, "The paper's count, made robust")
     cl = cluster(data, rig, graph, lengths, n_parts=n_parts, max_parts=max_parts, allowed=region,
                  iterations=iterations, restarts=restarts, error_quantile=error_quantile, min_knee=None)
     return cl.labels, kappa1
@@ -192,115 +187,132 @@ def hierarchical_refinement(
 ):
     """Refine every part recursively (Sec. 6.3), then merge what should not have been split.
 
-    Besides the paper's stop (``kappa_1 > lambda_Nt``), two tests, not in the
-    paper, each measured:
+    A node is a leaf at `max_depth`, below ``2 * min_points`` points, at the paper's stop
+    (``kappa_1 > lambda_max``), when its clustering keeps it whole or leaves a part under
+    `min_points`, and, not in the paper, when its softest field deforms more than
+    `max_participation` of its points (no joint) or its split gains less than `min_gain`
+    (:func:`split_gain`); see docs/DESIGN.md, "Hierarchical refinement's stops".
 
-    - *Joint*: a part whose softest field deforms more than `max_participation`
-      of its points (:func:`modalparts.articulation.participation`) is a leaf:
-      that field bends the part all along. Fields rigid on the part are
-      dropped first (:func:`refine_part`). The halves of a test capsule read
-      0.74-0.75; parts cut at joints 0.20-0.59 (the cow's body 0.20, PSB 1's
-      torso 0.43, its legs at the knees 0.58).
-    - *Gain*: a split is kept only if it stiffens: its :func:`split_gain`,
-      the largest ratio of a child's scale-free stiffness ``kappa_1 * s``
-      (``s`` the spread of the points, the trace of their covariance) to the
-      parent's, reaches `min_gain`. ``kappa_1`` of a uniformly soft region
-      grows as the region shrinks, until it passes ``lambda_Nt``, while
-      ``kappa_1 * s`` stays near; a cut at an articulation makes it jump
-      (40-170 where the teddy's and the hand's limbs come off, 0.2-1.9 where
-      their bodies were sliced).
+    Parameters
+    ----------
+    ops : ArapOperators   the shape's operators (:mod:`modalparts.energy`)
+    points : (N, 3) float64
+    U : (3N, K) float64   the modes that drive the clustering
+    lambda_max : float   ``lambda_Nt``, the largest of their eigenvalues
+    labels : (N,) int64   the input parts 0..J-1, the roots of the tree
+    graph, lengths : (N, N) sparse   neighbourhood graph and its edge lengths
+    max_depth : int, default=3
+    min_points : int, default=60   the smallest part a split may leave
+    max_parts : int, default=10   the most parts one split may make (10 lets a body lose all its limbs at once)
+    cluster_modes : int, default=20   locally optimized fields per part (Eq. 13)
+    merge : bool, default=True
+        Then merge adjacent leaves whose union would itself be a leaf and whose cut gains less
+        than `merge_gain` (:func:`merge_rigid_neighbours`): refinement alone only splits, and the
+        result should not depend on the initial count (Fig. 8b).
+    forms : two (J, K, K) arrays or None   the input parts' reduced matrices (:func:`part_forms`), if known
+    min_gain : float, default=1.5
+    max_participation : float or None, default=0.65
+    merge_gain : float, default=10.0
+    error_quantile : float, default=0.97
+        The quantile of the local errors a part's count is chosen on (the whole shape's 0.99: a
+        noisy part's highest errors are noise, not its joints).
 
-    With the paper's stop alone, soft bodies were cut down to a fixed
-    fraction of the shape's size (PSB 161, the teddy, went from 7 parts to
-    41, 181 from 6 to 27, 381 from 6 to 30) and capsules were halved.
-    `max_parts` is 10 so that a body with many limbs can lose them all in one
-    split (with 6 the cow's first split was front against back). Measured on
-    the 9 PSB models (``benchmarks/psb.py``, mean 1 - RI; docs/EXPERIMENTS.md
-    has the rules tried on the way): the paper's stop 0.173, these tests
-    0.147, with the merge bound below 0.143, the automatic count without the
-    hierarchy 0.160.
-
-    With `merge`, adjacent leaves whose union would itself be a leaf and
-    whose cut stiffens them by less than `merge_gain`
-    (:func:`merge_rigid_neighbours`) are merged. Refinement alone only
-    splits, so a start with too many parts stays too fine: the paper's claim
-    that the hierarchy converges to one result from 5 or from 12 initial
-    parts (Fig. 8b) needs both directions (``benchmarks/count_independence.py``).
-
-    `forms` are the input parts' reduced matrices (:func:`part_forms`), if
-    known; each split forms its children's in one pass over its points.
-
-    A part's clustering runs 4 Lloyd iterations per count and one start
-    (the top level: 8 and two, :func:`modalparts.clustering.cluster`); the
-    merge and the second boundary pass settle what they leave. Measured:
-    boundary optimization plus hierarchy from 5 initial parts 3.0 -> 2.0 s
-    on the horse, 1.5 -> 1.0 s on PSB 1; PSB 0.1437 -> 0.1434; 5 against 12
-    initial parts 0.026 / 0.027 -> 0.027 / 0.030.
-
-    A part's count is chosen on the `error_quantile` quantile of the local
-    errors (:func:`modalparts.clustering.cluster`), 0.97 where the whole
-    shape's takes 0.99: a noisy part's highest errors are noise, not its
-    joints. Measured, PSB 1 with 1% noise against its clean result (the
-    torso's split at 0.99 put the pelvis and both hips in one leaf) and the
-    horse's and PSB 1's results from 5 against 12 initial parts: 0.99 gave
-    0.120 and 0.027 / 0.030; 0.98 0.017 and 0.027 / 0.033; 0.97 0.024 and
-    0.017 / 0.021; 0.96 0.024 and 0.026 / 0.010; but 0.95 and 0.985 each
-    broke the horse (0.079, 0.078) and 0.985 PSB 1 (0.119), as did a
-    quantile scaled to leave out as many points as the whole shape's. The
-    PSB mean stays 0.1436 (0.1434 at 0.99).
+    A part's clustering runs 4 Lloyd iterations per count and one start (the top level: 8 and two,
+    :func:`modalparts.clustering.cluster`); the merge and the second boundary pass settle what they leave.
 
     Returns ``(labels, nodes, forms)``: the final labels ``0..L-1``, the tree
     (roots are the input parts, depth 0; a leaf's ``part`` is its final
     label, shared by merged leaves; -1 for inner nodes) and the final parts'
     reduced matrices, two (L, K, K) arrays.
     """
-    nodes: list[Node] = []
     J = int(labels.max()) + 1
     A0, S0 = part_forms(ops, U, labels, J) if forms is None else forms
-
-    def visit(region, parent, depth, Ar, Sr):
-        """The leaves under a new node of the tree: ``[(mask, A, S)]``."""
-        node = Node(len(nodes), parent, depth, None, int(region.sum()))
-        nodes.append(node)
-        if depth >= max_depth or node.size < 2 * min_points:
-            return [(region, Ar, Sr)]
-        # counts beyond what the part could hold at min_points each are not tried
-        top = int(np.clip(node.size // (2 * min_points), 2, max_parts))
-        sub, kappa1 = refine_part(ops, points, U, region, graph, lengths, max_parts=top,
-                                  cluster_modes=cluster_modes, stop=lambda_max, forms=(Ar, Sr),
-                                  max_participation=max_participation, iterations=4, restarts=False,
-                                  error_quantile=error_quantile)
-        node.kappa1 = kappa1
-        k = int(sub.max()) + 1 if (sub >= 0).any() else 0
-        sizes = np.bincount(sub[sub >= 0], minlength=k)
-        if kappa1 is None or kappa1 > lambda_max or k < 2 or sizes.min() < min_points:
-            log.debug("hierarchy: node %d depth %d size %d kappa1 %s -> leaf", node.id, depth, node.size, kappa1)
-            return [(region, Ar, Sr)]
-        Ac, Sc = part_forms(ops, U, sub, k)
-        # the children's kappa_1 with every field: a child is stiff only if none of its fields is soft
-        node.gain = split_gain(points, region, sub, kappa1, [smallest_kappa(Ac[c], Sc[c]) for c in range(k)])
-        log.debug("hierarchy: node %d depth %d size %d kappa1 %s gain %.3g -> %s", node.id, depth, node.size,
-                  kappa1, node.gain, "leaf" if node.gain < min_gain else f"{k} parts")
-        if node.gain < min_gain:
-            return [(region, Ar, Sr)]
-        return [leaf for c in range(k) for leaf in visit(sub == c, node.id, depth + 1, Ac[c], Sc[c])]
-
-    leaves = [leaf for j in range(J) for leaf in visit(labels == j, None, 0, A0[j], S0[j])]
-    final = np.full(len(labels), -1, np.int64)
-    for part, (mask, _, _) in enumerate(leaves):
-        final[mask] = part
-    inner = {n.parent for n in nodes}
-    for part, node in enumerate([n for n in nodes if n.id not in inner]):  # the leaves, in the order of `leaves`
-        node.part = part
-    leaf_forms = [(Ar, Sr) for _, Ar, Sr in leaves]
-    A = np.array([f[0] for f in leaf_forms])
-    S = np.array([f[1] for f in leaf_forms])
+    r = _Refinement(ops, points, U, lambda_max, graph, lengths, max_depth, min_points, max_parts, cluster_modes,
+                    min_gain, max_participation, error_quantile)
+    nodes: list[Node] = []
+    leaves = [leaf for j in range(J) for leaf in _visit(r, nodes, labels == j, None, 0, A0[j], S0[j])]
+    final, A, S = _number_leaves(nodes, leaves, len(labels))
     if merge and final.max() > 0:
         merged, A, S = merge_rigid_neighbours(ops, U, final, graph, lambda_max, forms=(A, S), points=points,
                                               max_participation=max_participation, merge_gain=merge_gain)
         relabel_leaves(nodes, final, merged)
         final = merged
     return final, nodes, (A, S)
+
+
+@dataclass(frozen=True)
+class _Refinement:
+    """What every node of one :func:`hierarchical_refinement` is refined with (its arguments)."""
+
+    ops: ArapOperators
+    points: np.ndarray
+    U: np.ndarray
+    lambda_max: float
+    graph: sp.csr_matrix
+    lengths: sp.csr_matrix
+    max_depth: int
+    min_points: int
+    max_parts: int
+    cluster_modes: int
+    min_gain: float
+    max_participation: float | None
+    error_quantile: float
+
+
+def _visit(r: _Refinement, nodes: list[Node], region: np.ndarray, parent: int | None, depth: int, Ar: np.ndarray,
+           Sr: np.ndarray) -> list:
+    """Visit a new node of the tree, the (N,) mask `region` with reduced matrices `Ar`, `Sr` (K, K):
+    append it (and its subtree) to `nodes` and return the leaves under it, ``[(mask, A, S)]``."""
+    node = Node(len(nodes), parent, depth, None, int(region.sum()))
+    nodes.append(node)
+    if depth >= r.max_depth or node.size < 2 * r.min_points:
+        return [(region, Ar, Sr)]
+    split = _split_node(r, node, region, Ar, Sr)
+    if split is None:
+        return [(region, Ar, Sr)]
+    sub, Ac, Sc = split
+    return [leaf for c in range(len(Ac)) for leaf in _visit(r, nodes, sub == c, node.id, depth + 1, Ac[c], Sc[c])]
+
+
+def _split_node(r: _Refinement, node: Node, region: np.ndarray, Ar: np.ndarray, Sr: np.ndarray):
+    """The split test of a node (Sec. 6.3): cluster its region with its own fields (:func:`refine_part`)
+    and apply the stop rules; records the node's ``kappa1`` and ``gain``. Returns ``(sub, Ac, Sc)``,
+    the (N,) labels 0..k-1 of the children (-1 outside) and their (k, K, K) reduced matrices, or None
+    for a leaf."""
+    # counts beyond what the part could hold at min_points each are not tried
+    top = int(np.clip(node.size // (2 * r.min_points), 2, r.max_parts))
+    sub, kappa1 = refine_part(r.ops, r.points, r.U, region, r.graph, r.lengths, max_parts=top,
+                              cluster_modes=r.cluster_modes, stop=r.lambda_max, forms=(Ar, Sr),
+                              max_participation=r.max_participation, iterations=4, restarts=False,
+                              error_quantile=r.error_quantile)
+    node.kappa1 = kappa1
+    k = int(sub.max()) + 1 if (sub >= 0).any() else 0
+    sizes = np.bincount(sub[sub >= 0], minlength=k)
+    if kappa1 is None or kappa1 > r.lambda_max or k < 2 or sizes.min() < r.min_points:
+        log.debug("hierarchy: node %d depth %d size %d kappa1 %s -> leaf", node.id, node.depth, node.size, kappa1)
+        return None
+    Ac, Sc = part_forms(r.ops, r.U, sub, k)
+    # the children's kappa_1 with every field: a child is stiff only if none of its fields is soft
+    node.gain = split_gain(r.points, region, sub, kappa1, [smallest_kappa(Ac[c], Sc[c]) for c in range(k)])
+    log.debug("hierarchy: node %d depth %d size %d kappa1 %s gain %.3g -> %s", node.id, node.depth, node.size,
+              kappa1, node.gain, "leaf" if node.gain < r.min_gain else f"{k} parts")
+    if node.gain < r.min_gain:
+        return None
+    return sub, Ac, Sc
+
+
+def _number_leaves(nodes: list[Node], leaves: list, n_points: int):
+    """Number the `leaves` (``[(mask, A, S)]``, in the order of the tree's leaves) 0..L-1: set each leaf
+    node's ``part`` and return the (n_points,) labels and the leaves' two (L, K, K) reduced matrices."""
+    final = np.full(n_points, -1, np.int64)
+    for part, (mask, _, _) in enumerate(leaves):
+        final[mask] = part
+    inner = {n.parent for n in nodes}
+    for part, node in enumerate([n for n in nodes if n.id not in inner]):  # the leaves, in the order of `leaves`
+        node.part = part
+    A = np.array([Ar for _, Ar, _ in leaves])
+    S = np.array([Sr for _, _, Sr in leaves])
+    return final, A, S
 
 
 def relabel_leaves(nodes: list[Node], old: np.ndarray, new: np.ndarray) -> None:
@@ -361,29 +373,25 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     The union of parts i and j is a leaf when its ``kappa_1`` exceeds
     `lambda_max` (Sec. 6.3) or, with `max_participation` and `points`, when
     its softest field not rigid on it (:func:`nonrigid_fields`) deforms more
-    than that share of its points (the cut between them
-    is no joint: 0.74 across the halves of a test capsule, 0.46-0.50 across
-    the capsules' joints). With `points`, the pair whose cut stiffens least
-    (:func:`split_gain` of the union into i and j) goes first; otherwise the
-    most rigid union. Then the unions are tested again, until none passes.
+    than that share of its points (the cut between them is no joint). With
+    `points`, the pair whose cut stiffens least (:func:`split_gain` of the
+    union into i and j) goes first; otherwise the most rigid union. Then the
+    unions are tested again, until none passes.
 
     With `points`, a pair whose cut stiffens the union by `merge_gain` or
     more is a joint and stays cut, whatever the tests above say: a union of
-    many parts bends all along. Without this bound PSB 1 with 0.5% noise
-    merged its torso, arms and head (unions at ``kappa_1`` 0.001-0.003
-    ``lambda_max``, gains 280-1200) and scored 0.19 against its clean result,
-    PSB 201 resampled fell from 5 parts to 2 (0.38), and PSB 1 as a cloud
-    scored 0.24 against the humans (mesh 0.095). The merges of clean results
-    gain 0.74-0.85, those of a test capsule's halves up to 5.3, so a lower
-    bound (3 was tried) keeps halved capsules. The gain alone is no
-    merge test: the pairs of a good split into many parts can each gain
-    little. The reduced matrices of a union are the sums of
-    its parts' (:func:`part_forms`), so ``kappa_1`` and the gain are K x K
-    eigenproblems; the participation needs the union's softest field
-    (:func:`softest_participation`), so it is computed only for the pairs
-    whose gain is at most that of the merge chosen. Measured on PSB 1 from 5
-    initial parts: 9 participations instead of 62, the merge 0.31 -> 0.18 s.
-    `forms`: the parts' reduced matrices, if known.
+    many parts bends all along (docs/DESIGN.md, "Hierarchical refinement's stops").
+    The reduced matrices of a union are the sums of its parts' (:func:`part_forms`), so
+    ``kappa_1`` and the gain are K x K eigenproblems; the participation needs the union's
+    softest field, so it is computed only for the pairs ahead of the merge chosen.
+
+    Parameters
+    ----------
+    labels : (N,) int64   parts 0..J-1 (-1 for none)
+    graph : (N, N) sparse   neighbourhood graph
+    forms : two (J, K, K) arrays or None   the parts' reduced matrices, if known
+    points : (N, 3) float64 or None
+
     Returns ``(labels, A, S)``: labels ``0..L-1`` in the order of the input's
     and the merged parts' reduced matrices.
     """
@@ -392,43 +400,13 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     A, S = part_forms(ops, U, labels, J) if forms is None else (forms[0].copy(), forms[1].copy())
     g = sp.coo_matrix(graph)
     own: dict = {}  # kappa_1 of each part, until it changes
-
-    def union_test(i, j):
-        """(kappa_1 of the union, its gain, whether the union is a leaf: None if
-        only the participation of its softest field can tell, :func:`participates`)."""
-        ku = smallest_kappa(A[i] + A[j], S[i] + S[j])
-        if ku is None:
-            return None, np.inf, False  # fewer than two non-rigid fields: left alone
-        if points is None:  # the most rigid union first
-            return ku, -ku, ku > lambda_max
-        gain = _pair_gain(points, labels, i, j, ku, A, S, own)
-        if gain >= merge_gain:
-            return ku, gain, False  # the cut between them stiffens both: a joint
-        if ku > lambda_max or max_participation is None:
-            return ku, gain, ku > lambda_max
-        return ku, gain, None
-
-    def participates(i, j):
-        """Whether the union's softest field not rigid on it bends it all along."""
-        share = softest_participation(ops, points, U, (labels == i) | (labels == j), A[i] + A[j], S[i] + S[j],
-                                      n_fields=8)
-        return share is not None and share > max_participation
-
     known: dict = {}  # the test of the union of a pair, until one of them changes
     while True:
         pairs = [tuple(p) for p in label_pairs(labels, g.row, g.col).tolist()]
         for p in pairs:
             if p not in known:
-                known[p] = union_test(*p)
-        # the pair that merges is the passing one of least gain: the costly
-        # participation is computed only for the pairs ahead of it
-        best = None
-        for _, p in sorted((known[p][1], p) for p in pairs if known[p][2] is not False):
-            if known[p][2] is None:
-                known[p] = (*known[p][:2], participates(*p))
-            if known[p][2]:
-                best = p
-                break
+                known[p] = _union_test(points, labels, *p, A, S, own, lambda_max, merge_gain, max_participation)
+        best = _first_merge(ops, points, U, labels, A, S, pairs, known, max_participation)
         if best is None:
             break
         i, j = best
@@ -445,11 +423,50 @@ def merge_rigid_neighbours(ops: ArapOperators, U: np.ndarray, labels: np.ndarray
     return out, A[kept], S[kept]
 
 
+def _union_test(points: np.ndarray | None, labels: np.ndarray, i: int, j: int, A: np.ndarray, S: np.ndarray,
+                own: dict, lambda_max: float, merge_gain: float, max_participation: float | None):
+    """The merge test of parts i and j but their participation (:func:`merge_rigid_neighbours`):
+    ``(kappa_1 of the union, its gain, whether the union is a leaf)``, None for the last when only the
+    participation of its softest field can tell (:func:`_participates`)."""
+    ku = smallest_kappa(A[i] + A[j], S[i] + S[j])
+    if ku is None:
+        return None, np.inf, False  # fewer than two non-rigid fields: left alone
+    if points is None:  # the most rigid union first
+        return ku, -ku, ku > lambda_max
+    gain = _pair_gain(points, labels, i, j, ku, A, S, own)
+    if gain >= merge_gain:
+        return ku, gain, False  # the cut between them stiffens both: a joint
+    if ku > lambda_max or max_participation is None:
+        return ku, gain, ku > lambda_max
+    return ku, gain, None
+
+
+def _first_merge(ops: ArapOperators, points: np.ndarray | None, U: np.ndarray, labels: np.ndarray, A: np.ndarray,
+                 S: np.ndarray, pairs: list, known: dict, max_participation: float | None):
+    """The pair that merges: the passing one of least gain among `pairs` (tests in `known`, completed
+    in place), or None. The costly participation is computed only for the pairs ahead of it."""
+    for _, p in sorted((known[p][1], p) for p in pairs if known[p][2] is not False):
+        if known[p][2] is None:
+            known[p] = (*known[p][:2], _participates(ops, points, U, labels, *p, A, S, max_participation))
+        if known[p][2]:
+            return p
+    return None
+
+
+def _participates(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: np.ndarray, i: int, j: int,
+                  A: np.ndarray, S: np.ndarray, max_participation: float) -> bool:
+    """Whether the softest field not rigid on the union of parts i and j bends it all along."""
+    share = softest_participation(ops, points, U, (labels == i) | (labels == j), A[i] + A[j], S[i] + S[j],
+                                  n_fields=8)
+    return share is not None and share > max_participation
+
+
 def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: np.ndarray, graph: sp.csr_matrix,
                  lengths: sp.csr_matrix, n_parts: int, *, forms: tuple[np.ndarray, np.ndarray] | None = None,
                  nodes: list[Node] | None = None, cluster_modes: int = 20, min_points: int = 60):
     """Merge or split the hierarchy's leaves until there are `n_parts` (not in the
-    paper: the user's part count, which the hierarchy alone would not keep).
+    paper: the user's part count, which the hierarchy alone would not keep;
+    docs/DESIGN.md, "A part count you give is the result's count").
 
     Too many parts: the adjacent pair whose cut stiffens their union least
     (:func:`split_gain`; a union with fewer than two non-rigid fields, which
@@ -474,18 +491,27 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
     labels = labels.copy()
     J = int(labels.max()) + 1
     A, S = part_forms(ops, U, labels, J) if forms is None else (forms[0].copy(), forms[1].copy())
+    if J > n_parts:
+        labels, A, S = _merge_to_count(points, labels, graph, A, S, J, n_parts, nodes)
+    elif J < n_parts:
+        labels, A, S = _split_to_count(ops, points, U, labels, graph, lengths, A, S, J, n_parts, nodes,
+                                       cluster_modes, min_points)
+    return labels, A, S
+
+
+def _merge_to_count(points: np.ndarray, labels: np.ndarray, graph: sp.spmatrix, A: np.ndarray, S: np.ndarray,
+                    J: int, n_parts: int, nodes: list[Node] | None):
+    """:func:`settle_count`'s merges: while there are more than `n_parts` of the `J` parts, merge the adjacent
+    pair of least gain and move the last id into the freed one. Returns ``(labels, A, S)``; `labels` changes
+    in place."""
     g = sp.coo_matrix(graph)
-    own: dict = {}
-    gains: dict = {}
     while J > n_parts:
         pairs = [tuple(p) for p in label_pairs(labels, g.row, g.col).tolist()]
         if not pairs:
             log.warning("hierarchy: %d parts, no two adjacent: %d asked", J, n_parts)
             break
-        for i, j in pairs:
-            if (i, j) not in gains:
-                ku = smallest_kappa(A[i] + A[j], S[i] + S[j])
-                gains[i, j] = 0.0 if ku is None else _pair_gain(points, labels, i, j, ku, A, S, own)
+        own: dict = {}
+        gains = {(i, j): _merge_cost(points, labels, i, j, A, S, own) for i, j in pairs}
         i, j = min(pairs, key=lambda p: (gains[p], p))
         log.debug("hierarchy: to %d parts, merge %d and %d (gain %.3g)", n_parts, i, j, gains[i, j])
         old = labels.copy()
@@ -498,41 +524,74 @@ def settle_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: 
         J -= 1
         if nodes is not None:
             relabel_leaves(nodes, old, labels)
-        own, gains = {}, {}
+    return labels, A, S
+
+
+def _merge_cost(points: np.ndarray, labels: np.ndarray, i: int, j: int, A: np.ndarray, S: np.ndarray,
+                own: dict) -> float:
+    """The gain of the cut between parts i and j (:func:`_pair_gain`); 0 for a union with fewer
+    than two non-rigid fields, which moves rigidly."""
+    ku = smallest_kappa(A[i] + A[j], S[i] + S[j])
+    return 0.0 if ku is None else _pair_gain(points, labels, i, j, ku, A, S, own)
+
+
+def _split_to_count(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: np.ndarray, graph: sp.csr_matrix,
+                    lengths: sp.csr_matrix, A: np.ndarray, S: np.ndarray, J: int, n_parts: int,
+                    nodes: list[Node] | None, cluster_modes: int, min_points: int):
+    """:func:`settle_count`'s splits: while there are fewer than `n_parts` of the `J` parts, split the softest
+    part that splits in two (:func:`_split_softest`); the second half takes a new last id. Returns
+    ``(labels, A, S)``; `labels` changes in place."""
     whole: set = set()  # parts that would not split
     while J < n_parts:
-        kappa = [smallest_kappa(A[p], S[p]) for p in range(J)]
-        soft = [np.inf if kp is None else kp * _spread(points, labels == p) for p, kp in enumerate(kappa)]
-        for p in sorted(range(J), key=lambda p: (soft[p], p)):
-            region = labels == p
-            if p in whole or region.sum() < 2 * min_points:
-                continue
-            sub, _ = refine_part(ops, points, U, region, graph, lengths, n_parts=2, cluster_modes=cluster_modes,
-                                 forms=(A[p], S[p]), iterations=4, restarts=False)
-            sizes = np.bincount(sub[sub >= 0], minlength=2)
-            if len(sizes) == 2 and sizes.min() >= min_points:
-                break
-            whole.add(p)  # unchanged until the end: not tried again
-        else:
+        split = _split_softest(ops, points, U, labels, graph, lengths, A, S, J, whole, cluster_modes, min_points)
+        if split is None:
             log.warning("hierarchy: %d parts, %d asked: no part splits further into halves of %d points or more "
                         "(--no-hierarchy keeps Sec. 5's count)", J, n_parts, min_points)
             break
+        p, sub, sizes = split
         log.debug("hierarchy: to %d parts, split %d (%d + %d points)", n_parts, p, *sizes)
+        size = int((labels == p).sum())
         Ac, Sc = part_forms(ops, U, sub, 2)
         labels[sub == 1] = J
         A = np.concatenate([A, Ac[1:]])
         S = np.concatenate([S, Sc[1:]])
         A[p], S[p] = Ac[0], Sc[0]
         if nodes is not None:
-            holders = [n for n in nodes if n.part == p]
-            for n in holders:
-                n.part = -1
-            if len(holders) == 1:
-                top = holders[0]
-            else:  # merged leaves: a node for their union holds the halves
-                top = Node(len(nodes), None, 0, None, int(region.sum()))
-                nodes.append(top)
-            for c, part in ((0, p), (1, J)):
-                nodes.append(Node(len(nodes), top.id, top.depth + 1, None, int((sub == c).sum()), part=part))
+            _record_split(nodes, p, J, sub, size)
         J += 1
     return labels, A, S
+
+
+def _split_softest(ops: ArapOperators, points: np.ndarray, U: np.ndarray, labels: np.ndarray, graph: sp.csr_matrix,
+                   lengths: sp.csr_matrix, A: np.ndarray, S: np.ndarray, J: int, whole: set, cluster_modes: int,
+                   min_points: int):
+    """The softest of the `J` parts by ``kappa_1 * s`` (:func:`split_gain`) that :func:`refine_part` splits into
+    two halves of `min_points` or more: ``(part, sub, sizes)``, or None. Parts that do not split join `whole`."""
+    kappa = [smallest_kappa(A[p], S[p]) for p in range(J)]
+    soft = [np.inf if kp is None else kp * _spread(points, labels == p) for p, kp in enumerate(kappa)]
+    for p in sorted(range(J), key=lambda p: (soft[p], p)):
+        region = labels == p
+        if p in whole or region.sum() < 2 * min_points:
+            continue
+        sub, _ = refine_part(ops, points, U, region, graph, lengths, n_parts=2, cluster_modes=cluster_modes,
+                             forms=(A[p], S[p]), iterations=4, restarts=False)
+        sizes = np.bincount(sub[sub >= 0], minlength=2)
+        if len(sizes) == 2 and sizes.min() >= min_points:
+            return p, sub, sizes
+        whole.add(p)  # unchanged until the end: not tried again
+    return None
+
+
+def _record_split(nodes: list[Node], p: int, new: int, sub: np.ndarray, size: int) -> None:
+    """The tree after part `p` (of `size` points) split into `p` and `new` (`sub` 0 and 1): the halves
+    become children of the leaf that held `p`, or of a new root for the union of merged leaves."""
+    holders = [n for n in nodes if n.part == p]
+    for n in holders:
+        n.part = -1
+    if len(holders) == 1:
+        top = holders[0]
+    else:  # merged leaves: a node for their union holds the halves
+        top = Node(len(nodes), None, 0, None, size)
+        nodes.append(top)
+    for c, part in ((0, p), (1, new)):
+        nodes.append(Node(len(nodes), top.id, top.depth + 1, None, int((sub == c).sum()), part=part))
