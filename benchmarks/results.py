@@ -61,6 +61,21 @@ def _run(name: str, argv: list[str]) -> tuple[str, float]:
     return r.stdout, dt
 
 
+#: a heading per section, its benchmark's own headings one level down
+TITLES = {"psb_odd": "psb-wide, odd ids (where every threshold is chosen)", "psb_even": "psb-wide, even ids (reported)",
+          "psb": "psb-dev (9 models)", "psb_cloud": "psb-dev, each model's vertices as a point cloud",
+          "invariance": "Invariances on 20 psb-wide models (`benchmarks/invariance.py`)",
+          "counts": "Synthetic shapes of known count", "robustness": "Robustness (the paper's Fig. 7 and more)",
+          "count": "Independence from the start", "poses": "Poses", "rigs": "Rigs against the artists'",
+          "animation": "The artists' animations played by each rig", "speed": "Speed (`benchmarks/speed.py`)"}
+
+
+def titled(name: str, text: str) -> str:
+    """`text` under the heading of section `name`, its own ``##`` headings made ``###``."""
+    body = "\n".join("#" + line if line.startswith("## ") else line for line in text.splitlines())
+    return f"## {TITLES.get(name, name)}\n\n{body}"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
@@ -106,7 +121,7 @@ def main(argv=None) -> int:
             if not text.startswith("**"):
                 text = section.read_text()
             section.unlink()
-        sections.append(f"{text.strip()}\n\n_({name}: {dt:.0f} s)_\n")
+        sections.append(f"{titled(name, text.strip())}\n\n_({name}: {dt:.0f} s)_\n")
     command = "python benchmarks/results.py" + (f" --skip {args.skip}" if args.skip else "")
     head = (f"# modalparts: results on ../shared/data\n\nRegenerate: `{command}`\n\n"
             f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC; {_machine()}.\n\n")

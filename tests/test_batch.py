@@ -123,7 +123,18 @@ def test_interrupted_and_resumed_equals_uninterrupted(reference, good, client, t
             if (out / "index.jsonl").exists() and len(read_index(out)) >= 2:
                 break
             time.sleep(0.05)
+        # Ctrl-C, pressed again if the batch goes on writing rows: under load a first interrupt can
+        # land in Dask's client machinery, which swallows it (seen once in CI: the batch ran to its end);
+        # once taken, at most the row in hand is written, so a second press cannot cut the clean-up short
+        rows_then = len(read_index(out))
         proc.send_signal(signal.SIGINT)
+        while proc.poll() is None:
+            try:
+                proc.wait(timeout=1)
+            except subprocess.TimeoutExpired:
+                if len(read_index(out)) >= rows_then + 2:
+                    rows_then = len(read_index(out))
+                    proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
