@@ -114,7 +114,10 @@ def test_interrupted_and_resumed_equals_uninterrupted(reference, good, client, t
     """A batch stopped (Ctrl-C) after some results and resumed ends with the same files as the uninterrupted one."""
     ref, _ = reference
     out = tmp_path / "out"
-    cmd = PY + ["import sys; from modalparts.batch import main; sys.exit(main(sys.argv[1:]))",
+    # Ctrl-C as in a terminal, even where the tests run with SIGINT ignored (a background job of a
+    # non-interactive shell passes SIG_IGN on, and Python then installs no KeyboardInterrupt)
+    cmd = PY + ["import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                "from modalparts.batch import main; sys.exit(main(sys.argv[1:]))",
                 "batch", *map(str, good), "-o", str(out), "--jobs", "2", *FAST]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     try:
@@ -123,18 +126,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(reference, good, client, t
             if (out / "index.jsonl").exists() and len(read_index(out)) >= 2:
                 break
             time.sleep(0.05)
-        # Ctrl-C, pressed again if the batch goes on writing rows: under load a first interrupt can
-        # land in Dask's client machinery, which swallows it (seen once in CI: the batch ran to its end);
-        # once taken, at most the row in hand is written, so a second press cannot cut the clean-up short
-        rows_then = len(read_index(out))
         proc.send_signal(signal.SIGINT)
-        while proc.poll() is None:
-            try:
-                proc.wait(timeout=1)
-            except subprocess.TimeoutExpired:
-                if len(read_index(out)) >= rows_then + 2:
-                    rows_then = len(read_index(out))
-                    proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
