@@ -31,14 +31,12 @@ neighbours) and over all edges, and the share of edges stretched or shrunk by mo
 from __future__ import annotations
 
 import argparse
-import io
 import time
-from contextlib import redirect_stdout
 from pathlib import Path
 
 import numpy as np
 import trimesh
-from rigs import DEFAULT_DATA, MODELS, edges_of, load_model, pose_errors
+from rigs import DEFAULT_DATA, MODELS, edges_of, emit, load_model, pose_errors
 
 import modalparts as mp
 from modalparts.skinning import (
@@ -283,13 +281,7 @@ def main():
             print(f"[{name}] n_parts={n_parts or 'auto'} ...", flush=True)
             results.append(evaluate(name, shape, W, J, bones, poses, n_parts))
     notes.append(f"wall time {time.perf_counter() - t0:.0f} s")
-    buf = io.StringIO()
-    with redirect_stdout(buf):
-        report(results, notes)
-    print()
-    print(buf.getvalue(), end="")
-    if args.markdown:
-        args.markdown.write_text(buf.getvalue())
+    emit(report, results, notes, args.markdown)
 
 
 if __name__ == "__main__":

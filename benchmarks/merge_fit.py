@@ -85,12 +85,7 @@ def oracle_pairs(ops, points, U, labels, bm, humans: np.ndarray, weights=None):
         k = int(np.argmin(score))
         if score[k] >= 0.5:
             break
-        i, j = (int(v) for v in pairs[k])
-        labels[labels == j] = i
-        labels[labels > j] -= 1
-        A[i] += A[j]
-        S[i] += S[j]
-        A, S = np.delete(A, j, axis=0), np.delete(S, j, axis=0)
+        labels, A, S = merge_mod.join_parts(labels, A, S, *(int(v) for v in pairs[k]))
     if not seen:
         return np.zeros((0, 3 + N_EXTRA)), np.zeros(0)
     x = np.array(list(seen.keys()))
@@ -202,26 +197,10 @@ def report(X: np.ndarray, y: np.ndarray, groups: np.ndarray, names=NAMES, folds:
 
 
 def greedy_labels(state, weights, cache: dict) -> np.ndarray:
-    """The merge of a saved state with `weights` (as ``merge.merge_parts``; `cache`
-    keeps the participations across calls)."""
+    """The merge of a saved state with `weights` (``merge.merge_parts``; `cache` keeps the
+    participations across calls)."""
     ops, points, U, labels, bm, _ = state
-    labels = np.asarray(labels, np.int64).copy()
-    A, S = part_forms(ops, U, labels, int(labels.max()) + 1)
-    while labels.max() > 0:
-        pairs, x = merge_mod._pair_measures(bm, labels, ops, points, U, A, S, cache)
-        if not len(pairs):
-            break
-        p = merge_mod.boundary_probability(x, weights)
-        k = int(np.argmin(p))
-        if p[k] >= 0.5:
-            break
-        i, j = (int(v) for v in pairs[k])
-        labels[labels == j] = i
-        labels[labels > j] -= 1
-        A[i] += A[j]
-        S[i] += S[j]
-        A, S = np.delete(A, j, axis=0), np.delete(S, j, axis=0)
-    return labels
+    return merge_mod.merge_parts(ops, points, U, labels, bm, weights=weights, cache=cache)[0]
 
 
 def state_scores(paths: list, policies: list) -> np.ndarray:

@@ -372,6 +372,17 @@ def report(rows, notes):
             print(f"- {n}")
 
 
+def emit(report, rows, notes, markdown) -> None:
+    """Print `report(rows, notes)` after a blank line, and write it to `markdown` if given."""
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        report(rows, notes)
+    print()
+    print(buf.getvalue(), end="")
+    if markdown:
+        markdown.write_text(buf.getvalue())
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
@@ -398,13 +409,7 @@ def main():
             print(f"[{name}] decompose n_parts={n_parts or 'auto'} {options or 'defaults'} ...", flush=True)
             rows.append(evaluate(name, shape, W, J, bones, poses if name == "cow" else [], n_parts, notes,
                                  options=options))
-    buf = io.StringIO()
-    with redirect_stdout(buf):
-        report(rows, notes)
-    print()
-    print(buf.getvalue(), end="")
-    if args.markdown:
-        args.markdown.write_text(buf.getvalue())
+    emit(report, rows, notes, args.markdown)
 
 
 if __name__ == "__main__":

@@ -36,8 +36,8 @@ import numpy as np
 from .hierarchy import softest_participation
 from .local_modes import part_forms
 
-__all__ = ["OVERSEGMENT", "SUPPORT", "BoundaryMeasures", "boundary_measures", "boundary_probability", "merge_parts",
-           "merge_tree"]
+__all__ = ["OVERSEGMENT", "SUPPORT", "BoundaryMeasures", "boundary_measures", "boundary_probability", "join_parts",
+           "merge_parts", "merge_tree"]
 
 log = logging.getLogger(__name__)
 
@@ -107,7 +107,7 @@ def _pair_measures(bm: BoundaryMeasures, labels: np.ndarray, ops, points, U, A, 
 
 
 def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: BoundaryMeasures, *,
-                n_parts: int | None = None, forms=None, weights=SUPPORT):
+                n_parts: int | None = None, forms=None, weights=SUPPORT, cache: dict | None = None):
     """Merge adjacent parts, the pair least likely a part boundary first.
 
     Parameters
@@ -122,6 +122,7 @@ def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: 
         P(boundary) is below 0.5.
     forms : ((J, K, K), (J, K, K)) or None   the parts' reduced matrices, if known
     weights : (4,) the model of :func:`boundary_probability`
+    cache : dict or None   the unions' participations, kept across calls on the same start
 
     Returns
     -------
@@ -131,7 +132,7 @@ def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: 
     labels = np.asarray(labels, np.int64).copy()
     J = int(labels.max()) + 1
     A, S = part_forms(ops, U, labels, J) if forms is None else (forms[0].copy(), forms[1].copy())
-    cache: dict = {}
+    cache = {} if cache is None else cache
     merges = []
     while labels.max() > 0 and (n_parts is None or labels.max() + 1 > n_parts):
         pairs, x = _pair_measures(bm, labels, ops, points, U, A, S, cache)
@@ -145,12 +146,18 @@ def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: 
         log.debug("merge: parts %d and %d (crease %.2f, thickness change %.2f, participation %.2f): P %.2f",
                   i, j, *x[k], p[k])
         merges.append((i, j, float(p[k])))
-        labels[labels == j] = i
-        labels[labels > j] -= 1
-        A[i] += A[j]
-        S[i] += S[j]
-        A, S = np.delete(A, j, axis=0), np.delete(S, j, axis=0)
+        labels, A, S = join_parts(labels, A, S, i, j)
     return labels, merges
+
+
+def join_parts(labels: np.ndarray, A: np.ndarray, S: np.ndarray, i: int, j: int):
+    """Part `j` merged into part `i` (``i < j``): the labels renumbered in place and the
+    parts' reduced matrices ``(J, K, K)`` summed, ``(labels, A, S)``."""
+    labels[labels == j] = i
+    labels[labels > j] -= 1
+    A[i] += A[j]
+    S[i] += S[j]
+    return labels, np.delete(A, j, axis=0), np.delete(S, j, axis=0)
 
 
 def merge_tree(n_leaves: int, merges: list, leaf_sizes, labels: np.ndarray) -> list[dict]:
