@@ -5,12 +5,12 @@
 For the cow (``rigs/cow/poses``) and the cheburashka (``rigs/cheburashka/poses``): the rest mesh decomposed
 with decompose's defaults, with the automatic part count and with ``n_parts`` = the artist's bone count (bones
 that carry weight). For every artist pose, every bone's transform is fitted to the posed mesh and the rest mesh
-skinned with the rig's weights (:func:`~modalparts.skinning.pose_vertices`); the error is the distance of each
+skinned with the rig's weights (:func:`~modalparts.rigging.skinning.pose_vertices`); the error is the distance of each
 vertex to the artist's posed vertex, as a share of the rest mesh's bounding-box diagonal (mean and max per pose).
 The artist's rig (its weights, its bones) is measured the same way, beside ours. Two fits, the same for both rigs:
 
 - ``Kabsch``: per-part rigid least squares (:func:`benchmarks.rigs.pose_errors`; our parts, the artist's argmax);
-- ``LBS fit``: :func:`modalparts.skinning.fit_skinned_transforms`, the rigid bone transforms (rotation and
+- ``LBS fit``: :func:`modalparts.rigging.skinning.fit_skinned_transforms`, the rigid bone transforms (rotation and
   translation: what glTF node TRS plays) minimizing the skinned pose's own error, started from the Kabsch fit;
   ``affine`` (its ``rigid=False``: shear and scale allowed, not playable by glTF's TRS) shown in the summary.
 
@@ -22,7 +22,7 @@ The bend (issue 20, item 3): the cow's hind leg bent 60 degrees at its knee. The
 hind leg (the bone whose head is another bone's tail, whose tail ends a limb, lowest tail on the +x side); ours
 the joint with a parent nearest to that bone's head. The bone turns about its head, about the axis
 perpendicular to the artist bone nearest to a coordinate axis, with every bone below it
-(:func:`~modalparts.skinning.bone_transforms` for ours, the same forward kinematics over the ``.tgf`` tree for
+(:func:`~modalparts.rigging.skinning.bone_transforms` for ours, the same forward kinematics over the ``.tgf`` tree for
 the artist's); reported: the relative change of the closed mesh's volume (trimesh) and the relative change of
 edge lengths, mean over the edges with an end that moves (the bent part and the zone where it blends into its
 neighbours) and over all edges, and the share of edges stretched or shrunk by more than 10%.
@@ -39,7 +39,7 @@ import trimesh
 from rigs import DEFAULT_DATA, MODELS, edges_of, emit, load_model, pose_errors
 
 import modalparts as mp
-from modalparts.skinning import (
+from modalparts.rigging.skinning import (
     bone_transforms,
     fit_bone_transforms,
     fit_skinned_transforms,

@@ -12,7 +12,7 @@ Blender read from a sum of 1. With rotations (joint index, axis x|y|z or
 a,b,c in the rest frame, degrees) it also poses those bones and writes the
 evaluated (skinned) vertices next to the glb as ``blender_posed.json``, in
 Blender's Z-up frame converted back to glTF's Y-up, for comparison with
-:func:`modalparts.skinning.pose_vertices`.
+:func:`modalparts.rigging.skinning.pose_vertices`.
 """
 
 import json

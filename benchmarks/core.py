@@ -86,7 +86,7 @@ def speed(data: Path):
 
 def psb(data: Path):
     import modalparts as mp
-    from modalparts.metrics import rand_distance as one_minus_rand
+    from modalparts.evaluation.metrics import rand_distance as one_minus_rand
 
     root = data / "psb-dev"
     targets = (root / "nSeg-ByModel.txt").read_text().split()

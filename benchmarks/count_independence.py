@@ -9,7 +9,7 @@ default the horse and PSB model 1. For each model and each setting, boundary opt
 (``hierarchy=True``, Sec. 6.3), ``modalparts.decompose`` runs once per initial count (``initial_parts``
 with the hierarchy, ``n_parts`` without; default 5 and 12; ``rng=0``, no rigging). Printed per model and
 setting: 1 - Rand index between the two final decompositions over the input vertices
-(``modalparts.metrics.rand_distance``; target <= 0.05, issue 3), the same for the initial decompositions
+(``modalparts.evaluation.metrics.rand_distance``; target <= 0.05, issue 3), the same for the initial decompositions
 of Sec. 5 on the analysis points (for scale), the part counts, and the seconds of the modal analysis
 against boundary optimization plus hierarchy (issue 3's speed target: the latter no longer than the former).
 The modal analysis is the paper's ``t_g`` (Table 1, "global typical vector fields"): the Hessian's assembly
@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import modalparts as mp
-from modalparts.metrics import rand_distance
+from modalparts.evaluation.metrics import rand_distance
 
 from options import add_flags, given
 

@@ -7,7 +7,7 @@ Shapes, built by ``tests/shapes.py``: capsule chains of 3-6 segments (straight-i
 body (true count: limbs + 1). Each is decomposed with the automatic count (``modalparts.decompose``,
 ``refine=False``: the count is chosen in Sec. 5) and printed: the true count, the chosen count, the
 agreement of the labels with the truth (best matching, fraction of points), the five highest knee
-scores of the error curve (``modalparts.clustering.choose_count``) and the log error at every count up
+scores of the error curve (``modalparts.segmentation.clustering.choose_count``) and the log error at every count up
 to 10. The margin (best score minus the runner-up) says how near a wrong choice was.
 """
 

@@ -15,7 +15,7 @@ is decomposed (automatic count, no rig) as given and
   the normals), ``holes`` and ``resample`` (one half 4x denser), seeded by the model id;
 - ``pieces``: written into one file with the next model of the list, side by side 10% of the larger
   diagonal apart, with the same options; each piece's labels against the model decomposed alone.
-Each score is 1 - Rand index (``modalparts.metrics.rand_distance``) between the two label sets over the
+Each score is 1 - Rand index (``modalparts.evaluation.metrics.rand_distance``) between the two label sets over the
 mesh's vertices; targets (issue 17): mirror <= 0.02, pieces <= 0.02, cloud <= 0.05, start <= 0.05,
 perturbations <= 0.08.
 
@@ -99,7 +99,7 @@ def variants(data: Path, mid: int, partner: int, cloud_points: int, wanted) -> d
 def score(mid: int, shapes: dict, decomposed: dict) -> dict:
     """The row of model `mid`: its `shapes` (see :func:`variants`) and their decompositions (name -> labels,
     parts) compared with the base one."""
-    from modalparts.metrics import rand_distance
+    from modalparts.evaluation.metrics import rand_distance
 
     base, parts = decomposed["base"]
     row = {"id": mid, "parts": parts, "cloud_parts": decomposed["cloud"][1] if "cloud" in decomposed else "",

@@ -1,4 +1,4 @@
-"""The fit of the merge's P(boundary) (modalparts.merge.SUPPORT), reproducible.
+"""The fit of the merge's P(boundary) (modalparts.segmentation.merge.SUPPORT), reproducible.
 
     python benchmarks/merge_fit.py ../shared/data/psb-wide [--half odd] [--jobs 2] [--modes-cache DIR]
                                    [--pairs OUT.npz] [--from OUT.npz] [--policy W1,W2,W3,B ...]
@@ -38,8 +38,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from modalparts import decompose, load, pipeline
-from modalparts import merge as merge_mod
-from modalparts.local_modes import part_forms
+from modalparts.segmentation import merge as merge_mod
+from modalparts.segmentation.local_modes import part_forms
 
 sys.path.insert(0, str(Path(__file__).parent))
 from psb import cache_modes, model_ids  # noqa: E402
@@ -206,7 +206,7 @@ def greedy_labels(state, weights, cache: dict) -> np.ndarray:
 def state_scores(paths: list, policies: list) -> np.ndarray:
     """``(len(paths), len(policies), 2)``: per saved state and weights, the mean 1 - RI
     of the merge (over the humans, at the analysis points) and its part count."""
-    from modalparts.metrics import rand_distance
+    from modalparts.evaluation.metrics import rand_distance
 
     out = np.zeros((len(paths), len(policies), 2))
     for a, path in enumerate(paths):

@@ -23,7 +23,7 @@ from scipy.sparse import csgraph
 from threadpoolctl import threadpool_limits
 
 import modalparts as mp
-from modalparts.modes import _spectral_norm, factorize, rigid_motions
+from modalparts.analysis.modes import _spectral_norm, factorize, rigid_motions
 
 DEFAULT = Path(__file__).resolve().parents[2] / "shared" / "data" / "meshes" / "horse-48k.ply"
 

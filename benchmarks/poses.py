@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import modalparts as mp
-from modalparts.metrics import rand_distance
+from modalparts.evaluation.metrics import rand_distance
 
 from options import add_flags, given
 

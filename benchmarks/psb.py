@@ -9,8 +9,8 @@ DATA_DIR is laid out like ../shared/data/psb-dev: ``off/<id>.off`` and
 (line i: the benchmark's segment count of model i, for ``--parts benchmark``).
 For every model: ``modalparts.decompose`` (automatic part count by default),
 our face labels written to ``OUT/seg/<id>.seg``, the four measures of
-Chen et al. 2009 (modalparts.metrics.evaluate, mean over the humans) and the
-humans' own leave-one-out baseline (modalparts.metrics.leave_one_out).
+Chen et al. 2009 (modalparts.evaluation.metrics.evaluate, mean over the humans) and the
+humans' own leave-one-out baseline (modalparts.evaluation.metrics.leave_one_out).
 Printed: Markdown tables per model, per category (the PSB's blocks of 20 ids)
 and overall, modalparts and humans side by side, with seconds per model;
 written: a bar chart per measure over the categories, ``OUT/psb_<measure>.png``,
@@ -45,7 +45,7 @@ import numpy as np
 
 from modalparts import Shape, decompose, load
 from modalparts.export import write_seg
-from modalparts.metrics import evaluate, leave_one_out
+from modalparts.evaluation.metrics import evaluate, leave_one_out
 from modalparts.pipeline import face_labels_from_vertices
 
 from options import add_flags, given
@@ -54,7 +54,7 @@ from options import add_flags, given
 CATEGORIES = ("Human", "Cup", "Glasses", "Airplane", "Ant", "Chair", "Octopus", "Table", "Teddy", "Hand", "Plier",
               "Fish", "Bird", "Spring", "Armadillo", "Bust", "Mech", "Bearing", "Vase", "Fourleg")
 
-# (key of modalparts.metrics, column title, shown for the humans too)
+# (key of modalparts.evaluation.metrics, column title, shown for the humans too)
 COLUMNS = (
     ("cut_discrepancy", "CD", True),
     ("hamming", "HD", True),

@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import modalparts as mp
-    from modalparts.metrics import rand_distance
+    from modalparts.evaluation.metrics import rand_distance
 
     lines = ["| mesh | reference (20000 points) | " + " | ".join(", ".join(f"{k} {v}" for k, v in r.items())
                                                          for r in RUNS) + " |",

@@ -43,9 +43,9 @@ import numpy as np
 
 import modalparts as mp
 from modalparts.export.state import load_state, save_state
-from modalparts.metrics import rand_distance
+from modalparts.evaluation.metrics import rand_distance
 from modalparts.pipeline import rig_saved
-from modalparts.skinning import fit_bone_transforms, pose_vertices
+from modalparts.rigging.skinning import fit_bone_transforms, pose_vertices
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 MODELS = ("cow", "cheburashka")

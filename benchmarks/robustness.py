@@ -29,7 +29,7 @@ Perturbations (all seeded by ``--seed``; sizes relative to the bounding-box diag
   against the humans next to the mesh result. ``cloud-vertices`` (not run by default): the mesh's own
   vertices without faces.
 
-Each score is 1 - Rand index (``modalparts.metrics.rand_distance``) against the clean result over the
+Each score is 1 - Rand index (``modalparts.evaluation.metrics.rand_distance``) against the clean result over the
 clean vertices that are compared (part ids are arbitrary; the index does not depend on them). Printed:
 the table (model x perturbation: 1 - RI, parts clean/perturbed, seconds of the decomposition), the
 point-cloud PSB table and the targets of issues 3 and 5; written: ``OUT/robustness_<model>.png`` (a
@@ -70,7 +70,7 @@ from scipy.spatial.transform import Rotation  # noqa: E402
 
 import modalparts as mp  # noqa: E402
 from modalparts.export import part_colors  # noqa: E402
-from modalparts.metrics import rand_distance  # noqa: E402
+from modalparts.evaluation.metrics import rand_distance  # noqa: E402
 from modalparts.pipeline import face_labels_from_vertices  # noqa: E402
 from modalparts.render import draw_shape, view_frame  # noqa: E402
 

@@ -27,7 +27,7 @@ def test_articulated_field_outweighs_an_evenly_spread_one():
 
 
 def test_eigen_groups_and_group_end():
-    from modalparts.articulation import eigen_groups, group_end
+    from modalparts.analysis.articulation import eigen_groups, group_end
 
     v = np.array([1.0, 2.0, 2.0 * (1 + 1e-12), 3.0, 4.0, 4.0, 4.0 * (1 + 1e-9)])
     assert eigen_groups(v).tolist() == [0, 1, 1, 2, 3, 3, 3]
@@ -41,7 +41,7 @@ def test_articulation_of_a_degenerate_eigenspace_ignores_its_basis():
     each pair, the modes give other per-mode weights, but with their eigenvalues the
     same weights and the same weighted rigidity (Eq. 11)."""
     from modalparts import arap_hessian, compute_modes
-    from modalparts.articulation import eigen_groups, weighted_rigidity
+    from modalparts.analysis.articulation import eigen_groups, weighted_rigidity
 
     p, f, _ = capsule_chain(1, bend=0.0)
     W = neighborhood(p, f)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from modalparts.clustering import choose_count
+from modalparts.segmentation.clustering import choose_count
 
 
 def _curve(falls):

@@ -1,4 +1,4 @@
-"""Boundaries moved onto concave creases (modalparts.creases)."""
+"""Boundaries moved onto concave creases (modalparts.segmentation.creases)."""
 
 import numpy as np
 import pytest
@@ -6,10 +6,16 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from modalparts import Shape, decompose
-from modalparts.creases import cloud_normals, crease_normals, edge_capacities, snap_to_creases, taubin_smooth
-from modalparts.metrics import rand_distance
+from modalparts.evaluation.metrics import rand_distance
+from modalparts.segmentation.creases import (
+    cloud_normals,
+    crease_normals,
+    edge_capacities,
+    snap_to_creases,
+    taubin_smooth,
+)
+from modalparts.segmentation.thickness import local_thickness
 from modalparts.shape import mesh_edges, vertex_normals
-from modalparts.thickness import local_thickness
 
 from shapes import capsule_chain, lollipop
 

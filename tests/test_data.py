@@ -3,7 +3,7 @@
 import numpy as np
 
 from modalparts import decompose, load
-from modalparts.metrics import rand_distance as one_minus_rand
+from modalparts.evaluation.metrics import rand_distance as one_minus_rand
 
 
 def test_psb_octopus_matches_humans(data_dir):

@@ -3,7 +3,7 @@ import pytest
 import scipy.sparse as sp
 
 from modalparts import arap_energy, arap_hessian, arap_operators, local_rigidity, neighborhood
-from modalparts.modes import rigid_motions
+from modalparts.analysis.modes import rigid_motions
 
 
 def slow_energy(points, W, u):

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from modalparts import Shape, decompose
-from modalparts.energy import arap_hessian, arap_operators
-from modalparts.hierarchy import Node, merge_rigid_neighbours, settle_count, smallest_kappa
-from modalparts.local_modes import part_forms
-from modalparts.metrics import rand_distance
-from modalparts.modes import compute_modes
-from modalparts.neighborhood import neighborhood
+from modalparts.analysis.energy import arap_hessian, arap_operators
+from modalparts.analysis.modes import compute_modes
+from modalparts.analysis.neighborhood import neighborhood
+from modalparts.evaluation.metrics import rand_distance
 from modalparts.pipeline import _lengths
+from modalparts.segmentation.hierarchy import Node, merge_rigid_neighbours, settle_count, smallest_kappa
+from modalparts.segmentation.local_modes import part_forms
 
 from shapes import agreement, capsule_chain
 
@@ -55,7 +55,7 @@ def test_hierarchy_result_does_not_depend_on_the_initial_count():
 
 
 def test_split_gain_is_scale_free_and_infinite_for_rigid_children():
-    from modalparts.hierarchy import split_gain
+    from modalparts.segmentation.hierarchy import split_gain
 
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(400, 3))
@@ -72,8 +72,8 @@ def test_split_gain_is_scale_free_and_infinite_for_rigid_children():
 
 
 def test_rigid_fields_and_participation_are_measured_on_the_region():
-    from modalparts.articulation import participation
-    from modalparts.rigid_fit import nonrigid_fraction
+    from modalparts.analysis.articulation import participation
+    from modalparts.analysis.rigid_fit import nonrigid_fraction
 
     rng = np.random.default_rng(1)
     pts = rng.normal(size=(200, 3))
@@ -100,11 +100,11 @@ def test_hierarchy_keeps_capsules_whole_and_cuts_the_joints():
 
 
 def test_softest_participation_is_that_of_the_first_nonrigid_local_field():
-    from modalparts.articulation import participation
-    from modalparts.energy import arap_operators, local_rigidity
-    from modalparts.hierarchy import nonrigid_fields, softest_participation
-    from modalparts.local_modes import local_fields, part_forms
-    from modalparts.neighborhood import neighborhood
+    from modalparts.analysis.articulation import participation
+    from modalparts.analysis.energy import arap_operators, local_rigidity
+    from modalparts.analysis.neighborhood import neighborhood
+    from modalparts.segmentation.hierarchy import nonrigid_fields, softest_participation
+    from modalparts.segmentation.local_modes import local_fields, part_forms
 
     p, f, lab = capsule_chain(3, n_around=10, per_length=12)
     ops = arap_operators(p, neighborhood(p, f))

@@ -1,8 +1,8 @@
 import numpy as np
 
-from modalparts.energy import arap_operators, local_rigidity
-from modalparts.local_modes import local_fields, part_forms
-from modalparts.neighborhood import neighborhood
+from modalparts.analysis.energy import arap_operators, local_rigidity
+from modalparts.analysis.neighborhood import neighborhood
+from modalparts.segmentation.local_modes import local_fields, part_forms
 
 from shapes import capsule_chain
 
@@ -53,7 +53,7 @@ def test_local_rigidity_on_a_mask_matches_the_full_evaluation():
 
 
 def test_update_forms_matches_a_fresh_computation():
-    from modalparts.local_modes import update_forms
+    from modalparts.segmentation.local_modes import update_forms
 
     p, ops, U, lab = _setup()
     A, S = part_forms(ops, U, lab, 3)
@@ -70,7 +70,7 @@ def test_update_forms_matches_a_fresh_computation():
 
 
 def test_region_fields_cover_the_region_and_its_neighbours_only():
-    from modalparts.local_modes import reduced_eigenproblem, region_fields
+    from modalparts.segmentation.local_modes import reduced_eigenproblem, region_fields
 
     p, ops, U, lab = _setup()
     A, S = part_forms(ops, U, lab, 3)

@@ -1,15 +1,15 @@
-"""The automatic count by merging (modalparts.merge)."""
+"""The automatic count by merging (modalparts.segmentation.merge)."""
 
 import numpy as np
 import pytest
 
-from modalparts.creases import crease_normals, edge_capacities
-from modalparts.energy import arap_hessian, arap_operators
-from modalparts.merge import SUPPORT, boundary_measures, boundary_probability, merge_parts, merge_tree
-from modalparts.modes import compute_modes
-from modalparts.neighborhood import neighborhood
+from modalparts.analysis.energy import arap_hessian, arap_operators
+from modalparts.analysis.modes import compute_modes
+from modalparts.analysis.neighborhood import neighborhood
+from modalparts.segmentation.creases import crease_normals, edge_capacities
+from modalparts.segmentation.merge import SUPPORT, boundary_measures, boundary_probability, merge_parts, merge_tree
+from modalparts.segmentation.thickness import local_thickness
 from modalparts.shape import mesh_edges
-from modalparts.thickness import local_thickness
 
 from shapes import capsule_chain
 

@@ -6,9 +6,9 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from modalparts import evaluate as evaluate_cli
 from modalparts.errors import InputError
-from modalparts.metrics import (
+from modalparts.evaluation import evaluate as evaluate_cli
+from modalparts.evaluation.metrics import (
     MEASURES,
     average_radius,
     consistency_error,

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from modalparts import InputError, arap_hessian, compute_modes, neighborhood
-from modalparts.modes import available_backends, rigid_motions
+from modalparts.analysis.modes import available_backends, rigid_motions
 
 from shapes import capsule_chain
 
@@ -37,7 +37,7 @@ def test_backends_and_dense_agree(chain):
     # the sparse values must be the dense ones
     q, f, _ = capsule_chain(1, per_length=14, n_around=10)
     Hq = arap_hessian(q, neighborhood(q, f))
-    import modalparts.modes as mm
+    import modalparts.analysis.modes as mm
 
     for n in (11, 12, 16, 18):
         dense = compute_modes(Hq, n, points=q)
@@ -68,7 +68,7 @@ def test_lanczos_partners_missed_where_no_pair_looks_degenerate():
 
 
 def test_which_shapes_can_have_degenerate_eigenspaces():
-    from modalparts.modes import may_be_degenerate
+    from modalparts.analysis.modes import may_be_degenerate
 
     round_, _, _ = capsule_chain(1, bend=0.0)
     bent, _, _ = capsule_chain(3)
@@ -127,8 +127,8 @@ def test_the_cut_never_splits_a_degenerate_eigenspace():
     solver's basis is arbitrary. Cut inside a pair, the modes' span would depend on
     how the capsule is turned; the pair is dropped whole, and the span of what is
     kept turns with the capsule."""
-    from modalparts.articulation import eigen_groups
-    from modalparts.modes import whole_eigenspaces
+    from modalparts.analysis.articulation import eigen_groups
+    from modalparts.analysis.modes import whole_eigenspaces
 
     assert whole_eigenspaces(np.array([1.0, 2.0, 2.0, 3.0]), 2) == 1
     assert whole_eigenspaces(np.array([1.0, 2.0, 2.0, 3.0]), 3) == 3

@@ -13,12 +13,12 @@ import pytest
 from test_rig import CI, _parse_bvh, _parse_rignet
 
 from modalparts import decompose
-from modalparts.cli import write_rig_files
 from modalparts.export.bvh import bvh_text
 from modalparts.export.json import summary
+from modalparts.outputs import write_rig_files
 from modalparts.render import draw_bones
+from modalparts.rigging.skinning import bone_transforms, joint_tree, pose_vertices
 from modalparts.shape import Shape
-from modalparts.skinning import bone_transforms, joint_tree, pose_vertices
 
 from shapes import capsule_chain
 

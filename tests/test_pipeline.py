@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from modalparts import InputError, Shape, decompose
-from modalparts.merge import OVERSEGMENT
-from modalparts.modes import available_backends
+from modalparts.analysis.modes import available_backends
+from modalparts.segmentation.merge import OVERSEGMENT
 
 from shapes import agreement, capsule_chain, limb_star, rigid_motion
 
@@ -292,7 +292,7 @@ def test_a_mirror_image_and_a_mirror_symmetric_shape():
     gets parts that map onto each other under the mirror."""
     from scipy.spatial import cKDTree
 
-    from modalparts.metrics import rand_distance
+    from modalparts.evaluation.metrics import rand_distance
 
     # bent in its plane z = 0, its own mirror image through that plane; not round (a straight chain's
     # double eigenvalues make its over-segmentation follow an arbitrary basis: 0.021 for the mirror image)

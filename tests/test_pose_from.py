@@ -10,7 +10,7 @@ import trimesh
 from modalparts.cli import main
 from modalparts.errors import InputError
 from modalparts.export.gltf import write_rig_glb
-from modalparts.skinning import (
+from modalparts.rigging.skinning import (
     bone_transforms,
     fit_bone_transforms,
     fit_skinned_transforms,

@@ -11,7 +11,7 @@ from modalparts.export.bvh import bvh_text, write_bvh
 from modalparts.export.gltf import skin_attributes, vertex_normals, write_rig_glb
 from modalparts.export.rignet import write_rignet
 from modalparts.render import render_pose
-from modalparts.skinning import (
+from modalparts.rigging.skinning import (
     bone_transforms,
     fit_bone_transforms,
     joint_tree,

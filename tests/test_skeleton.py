@@ -1,8 +1,8 @@
 import numpy as np
 
 from modalparts import decompose
+from modalparts.rigging.skinning import joint_tree
 from modalparts.shape import Shape
-from modalparts.skinning import joint_tree
 
 from shapes import capsule_chain, limb_star
 
@@ -69,7 +69,7 @@ def test_two_pieces_have_a_root_each():
 
 
 def test_rotating_a_bone_moves_its_limb_and_those_below_rigidly(chain4):
-    from modalparts.skinning import bone_transforms, pose_vertices
+    from modalparts.rigging.skinning import bone_transforms, pose_vertices
 
     p, f, lab, dec = chain4
     sk = dec.skeleton

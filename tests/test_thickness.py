@@ -1,10 +1,10 @@
-"""Local thickness by shrinking medial balls (modalparts.thickness)."""
+"""Local thickness by shrinking medial balls (modalparts.segmentation.thickness)."""
 
 import numpy as np
 import trimesh
 
+from modalparts.segmentation.thickness import local_thickness, medial_radius
 from modalparts.shape import mesh_edges, vertex_normals
-from modalparts.thickness import local_thickness, medial_radius
 
 from shapes import capsule_chain, lollipop
 

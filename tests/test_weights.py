@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from modalparts.weights import simplex_least_squares, smooth_weights
+from modalparts.rigging.weights import simplex_least_squares, smooth_weights
 
 
 def _objective(Q, q, w):

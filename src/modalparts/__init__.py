@@ -3,24 +3,24 @@ analysis (Huang, Wicke, Adams, Guibas, Eurographics 2009)."""
 
 __version__ = "0.1.0"
 
-from .articulation import articulation, weighted_rigidity
+from .analysis.articulation import articulation, weighted_rigidity
+from .analysis.energy import arap_energy, arap_hessian, arap_operators, local_rigidity
+from .analysis.modes import Modes, compute_modes
+from .analysis.neighborhood import neighborhood
+from .analysis.rigid_fit import fit_data, fit_parts, local_errors
 from .batch import batch
-from .boundary import kernels_and_supports, optimize_boundaries, patch_groups
-from .clustering import Clustering, cluster
-from .energy import arap_energy, arap_hessian, arap_operators, local_rigidity
 from .errors import InputError, ModalPartsError, SolverError
-from .hierarchy import hierarchical_refinement, refine_part
-from .local_modes import local_fields, part_forms
-from .metrics import rand_distance
-from .modes import Modes, compute_modes
-from .neighborhood import neighborhood
+from .evaluation.metrics import rand_distance
 from .pipeline import decompose, refine_saved_part, rig
 from .result import Decomposition
-from .rigid_fit import fit_data, fit_parts, local_errors
+from .rigging.skeleton import Skeleton, skeleton
+from .rigging.skinning import bone_transforms, fit_bone_transforms, pose_vertices
+from .rigging.weights import association_weights
+from .segmentation.boundary import kernels_and_supports, optimize_boundaries, patch_groups
+from .segmentation.clustering import Clustering, cluster
+from .segmentation.hierarchy import hierarchical_refinement, refine_part
+from .segmentation.local_modes import local_fields, part_forms
 from .shape import Shape, load, prepare
-from .skeleton import Skeleton, skeleton
-from .skinning import bone_transforms, fit_bone_transforms, pose_vertices
-from .weights import association_weights
 
 __all__ = [
     "__version__",

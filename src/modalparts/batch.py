@@ -1,7 +1,7 @@
 """Batch decomposition on Dask: ``modalparts batch INPUT... -o OUTROOT`` and :func:`batch`.
 
 Every input is one task, decomposed and written by a worker exactly as ``modalparts decompose``
-writes one result (:func:`modalparts.cli.write_outputs`: a folder is complete, with its
+writes one result (:func:`modalparts.outputs.write_outputs`: a folder is complete, with its
 summary.json, or has none), so workers share nothing but the file system. By default the tasks
 run on a local cluster of worker processes (one thread each, the cores shared out as BLAS threads); with
 ``scheduler=`` on an existing Dask scheduler, whose workers must see the inputs and OUTROOT at the
@@ -221,7 +221,7 @@ def run_one(input_path: str, outroot: str, name: str, options: dict, *, preview:
     from threadpoolctl import threadpool_limits
 
     from . import __version__
-    from .cli import write_outputs
+    from .outputs import write_outputs
     from .pipeline import decompose
     from .shape import load
 
@@ -507,15 +507,30 @@ def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, cl
             log.info("batch: Dask dashboard at %s", link)
         if not c.scheduler_info().get("workers"):
             log.warning("batch: the scheduler has no workers yet; the tasks wait for some")
-        futures = {}
-        for i, (p, name) in enumerate(todo):
-            f = c.submit(run_one, str(p), str(out), name, options, preview=preview, timeout=timeout, version=version,
-                         key=f"modalparts-{name}-{token}", pure=False, priority=rank[i])
-            futures[f] = (p, name)
+        # no more tasks in flight than the workers have threads: a worker that dies takes only its own
+        # running task with it (a task queued behind it would be counted as having killed it too)
+        order = sorted(range(len(todo)), key=lambda i: -rank[i])
+        futures, pending = {}, set()
+
+        def submit_more(ac) -> None:
+            room = max(sum(c.nthreads().values()), 1) - len(pending)
+            while order and room > 0:
+                i = order.pop(0)
+                p, name = todo[i]
+                f = c.submit(run_one, str(p), str(out), name, options, preview=preview, timeout=timeout,
+                             version=version, key=f"modalparts-{name}-{token}", pure=False, priority=rank[i])
+                futures[f] = (p, name)
+                pending.add(f)
+                ac.add(f)
+                room -= 1
+
+        ac = as_completed()
+        submit_more(ac)
         failed, finished, t_start = 0, 0, time.perf_counter()
         try:
             with open(index, "a", encoding="utf-8") as fh:
-                for f in as_completed(futures):
+                for f in ac:
+                    pending.discard(f)
                     p, name = futures[f]
                     try:
                         row = f.result()
@@ -528,6 +543,7 @@ def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, cl
                     except Exception as exc:  # noqa: BLE001 - e.g. a worker without modalparts
                         row = _row(p, name, status="error", error=_one_line(exc))
                     f.release()
+                    submit_more(ac)
                     rows[name] = row
                     fh.write(json.dumps(row) + "\n")
                     fh.flush()
@@ -560,7 +576,7 @@ def _memory(text: str):
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``batch`` subcommand, with the options of ``decompose``, to `subparsers`."""
-    from .cli import _add_decompose_options, _positive_float, _positive_int
+    from .arguments import add_decompose_options, positive_float, positive_int
 
     p = subparsers.add_parser(
         "batch", conflict_handler="resolve", help="decompose many inputs on Dask (local cores or a cluster)",
@@ -569,17 +585,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="mesh or point cloud files, folders (their files of a known format), glob patterns "
                         "(quoted; ** recurses), or @LIST.txt (one such entry a line)")
-    _add_decompose_options(p)
+    add_decompose_options(p)
     p.add_argument("-o", "--output", metavar="OUTROOT", required=True,
                    help="folder of the results: one folder per input, index.jsonl, batch.json")
-    p.add_argument("--jobs", type=_positive_int, default=_cores(), metavar="N",
+    p.add_argument("--jobs", type=positive_int, default=_cores(), metavar="N",
                    help="worker processes of the local cluster (default: the cores, %(default)s)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler (tcp://host:port, or its scheduler file) instead of a local "
                         "cluster; its workers must see INPUT and OUTROOT at the same paths")
     p.add_argument("--resume", action="store_true",
                    help="keep the complete result folders of an earlier run of this batch, run the others")
-    p.add_argument("--timeout", type=_positive_float, metavar="SECONDS", help="time limit per input")
+    p.add_argument("--timeout", type=positive_float, metavar="SECONDS", help="time limit per input")
     p.add_argument("--memory-limit", type=_memory, default="auto", metavar="SIZE",
                    help="memory per local worker, e.g. 4GB (default auto: the memory shared by the cores; "
                         "0: none); a worker over it is restarted and its input tried once more")
@@ -632,12 +648,12 @@ def run(args) -> int:
 
 def main(argv=None) -> int:
     """``modalparts [-q|-v] batch ...`` on its own (until the main command line has it)."""
-    from .cli import _Parser
+    from .arguments import Parser
 
-    parser = _Parser(prog="modalparts")
+    parser = Parser(prog="modalparts")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("-v", "--verbose", action="store_true", help="more detail on stderr")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser, required=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser, required=True)
     add_parser(sub)
     try:
         args = parser.parse_args(argv)

@@ -9,102 +9,36 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import shutil
 import sys
-import tempfile
 import threading
 import time
 from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
 
-from . import __version__, evaluate
+from . import __version__
+from .arguments import Parser, add_decompose_options, positive_int
 from .errors import InputError, ModalPartsError
-from .neighborhood import KINDS
+from .evaluation import evaluate
+from .outputs import staged, write_outputs, write_rig_files
 
 log = logging.getLogger("modalparts")
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-def _positive_int(text):
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return v
-
-
-def _positive_float(text):
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not v > 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
-
-
-def _add_decompose_options(p):
-    p.add_argument("-o", "--output", metavar="OUTDIR",
-                   help="output folder (default: <stem>_parts/ beside the input); with several inputs or a folder, "
-                        "the folder that receives one result folder per input, named by its stem (default: each "
-                        "beside its input)")
-    p.add_argument("--parts", type=_positive_int, metavar="K", help="number of parts (default: automatic, see --count)")
-    p.add_argument("--initial-parts", type=_positive_int, metavar="K",
-                   help="Sec. 5's count: the over-segmentation the merge starts from (default 14, or --parts if "
-                        "more), or with --count knee where the hierarchy starts")
-    p.add_argument("--count", choices=("support", "knee"), default="support",
-                   help="automatic count: 'support' over-segments and merges where no part boundary is likely "
-                        "(the default), 'knee' is the paper's (Fig. 4, Sec. 6.3)")
-    p.add_argument("--max-parts", type=_positive_int, default=20, metavar="K",
-                   help="largest count of the knee (default 20)")
-    p.add_argument("--modes", type=_positive_int, default=70, metavar="N", help="eigenmodes used (default 70)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
-    p.add_argument("--neighborhood", choices=KINDS, default="auto", help="neighbourhood kind (default auto)")
-    p.add_argument("--radius", type=_positive_float, help="ball radius for --neighborhood radius")
-    p.add_argument("--k", type=_positive_int, default=10, help="neighbour count for --neighborhood knn")
-    p.add_argument("--max-points", type=_positive_int, default=5000, metavar="N",
-                   help="analysis cap: larger inputs are subsampled to about N points (default 5000)")
-    p.add_argument("--backend", choices=("auto", "cholmod", "splu"), default="auto", help="sparse factorization")
-    p.add_argument("--cluster-modes", type=_positive_int, default=20, metavar="N",
-                   help="lowest modes that drive the initial clustering (default 20)")
-    p.add_argument("--stiffness", metavar="FILE",
-                   help="per-vertex stiffness (text or .npy, one positive value per input vertex)")
-    p.add_argument("--no-refine", dest="refine", action="store_false",
-                   help="skip Sec. 6, the boundary optimization and the hierarchy (give the initial "
-                        "decomposition of Sec. 5)")
-    p.add_argument("--hierarchy", action="store_true", default=True,
-                   help="hierarchical refinement, Sec. 6.3 (the default)")
-    p.add_argument("--no-hierarchy", dest="hierarchy", action="store_false", help="without it")
-    p.add_argument("--creases", action="store_true", default=True,
-                   help="move every part boundary onto the cheapest cut across concave creases nearby (not in the "
-                        "paper; the default)")
-    p.add_argument("--no-creases", dest="creases", action="store_false", help="without it")
-    p.add_argument("--no-rig", dest="rigging", action="store_false",
-                   help="skip the weights and skeleton (weights.npy, skeleton.json, rig.glb, skeleton.bvh, rig.txt)")
-    p.add_argument("--no-preview", action="store_true", help="skip preview.png")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="modalparts", description="Decompose a deformable shape into near-rigid parts.")
+    parser = Parser(prog="modalparts", description="Decompose a deformable shape into near-rigid parts.")
     parser.add_argument("--version", action="version", version=f"modalparts {__version__}")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     parser.add_argument("-v", "--verbose", action="store_true", help="more detail on stderr")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     p = sub.add_parser("decompose", help="decompose mesh or point cloud files")
     p.add_argument("input", nargs="+",
                    help="mesh (OBJ OFF PLY STL glTF GLB) or point cloud (PLY XYZ PTS NPY) files, or folders of them")
-    _add_decompose_options(p)
+    add_decompose_options(p)
     r = sub.add_parser("refine", help="split one part of an earlier result (reuses OUTDIR/modes.npz)")
     r.add_argument("outdir", help="a folder written by 'modalparts decompose'")
     r.add_argument("--part", type=int, required=True, metavar="ID", help="the part to split")
-    r.add_argument("--parts", type=_positive_int, metavar="K", help="split into K parts (default: automatic)")
+    r.add_argument("--parts", type=positive_int, metavar="K", help="split into K parts (default: automatic)")
     r.add_argument("--no-preview", action="store_true", help="skip preview.png")
     q = sub.add_parser("pose", help="pose an earlier result's rig by linear blend skinning and render it")
     q.add_argument("outdir", help="a folder written by 'modalparts decompose' (with its rig)")
@@ -120,37 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("-o", "--output", metavar="PNG", help="picture to write (default OUTDIR/posed.png)")
     q.add_argument("--mesh", metavar="PLY", help="also write the posed shape as PLY (float64 coordinates)")
     d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
-    _add_decompose_options(d)
+    add_decompose_options(d)
     evaluate.add_parser(sub)
     from .batch import add_parser as add_batch_parser  # batch uses this module's options
 
     add_batch_parser(sub)
     return parser
-
-
-# every file 'decompose' and 'refine' write into a result folder
-RESULT_FILES = ("labels.txt", "faces.seg", "parts.ply", "modes.npz", "weights.npy", "skeleton.json", "rig.glb",
-                "skeleton.bvh", "rig.txt", "preview.png", "summary.json")
-
-
-@contextmanager
-def _staged(outdir: Path):
-    """A temporary folder inside `outdir` and the list of file names written there. When the
-    block succeeds the files move into `outdir`, summary.json last (an earlier one is removed
-    first, so a half-updated folder never looks complete, and so are the earlier result's files
-    that this one does not write: a run without the rig leaves no old rig beside the new parts);
-    the folder is removed either way."""
-    tmp = Path(tempfile.mkdtemp(prefix=".modalparts-", dir=outdir))
-    names: list[str] = []
-    try:
-        yield tmp, names
-        (outdir / "summary.json").unlink(missing_ok=True)
-        for name in set(RESULT_FILES) - set(names):
-            (outdir / name).unlink(missing_ok=True)
-        for name in sorted(names, key=lambda n: n == "summary.json"):  # stable: the others keep their order
-            os.replace(tmp / name, outdir / name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 @contextmanager
@@ -174,59 +83,6 @@ def _warnings_held(quiet: bool):
     for record in records:
         handler.handle(record)
 
-
-def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
-    """Write every output into `outdir`, atomically: all files go to a
-    temporary folder first and are moved in at the end, summary.json last."""
-    from .export import adjacent_parts, part_colors, write_labels, write_ply, write_seg, write_summary
-    from .export.seg import polygon_labels
-    from .export.state import save_state
-    from .render import preview as render_preview
-
-    t = time.perf_counter()
-    outdir.mkdir(parents=True, exist_ok=True)
-    with _staged(outdir) as (tmp, names):
-        write_labels(tmp / "labels.txt", dec.labels)
-        names.append("labels.txt")
-        if dec.face_labels is not None:  # one label per face of the file, a quad's two triangles one
-            write_seg(tmp / "faces.seg", polygon_labels(dec.face_labels, dec.shape.polygon_of))
-            names.append("faces.seg")
-        colors = part_colors(dec.n_parts, adjacent_parts(dec.point_labels, dec.weights))  # as the preview's
-        write_ply(tmp / "parts.ply", dec.shape.points, dec.shape.faces, colors[dec.labels])
-        names.append("parts.ply")
-        save_state(tmp / "modes.npz", dec)
-        names.append("modes.npz")
-        if dec.skeleton is not None:
-            names += write_rig_files(tmp, dec.shape.points, dec.shape.faces, dec.skeleton, dec.skin_weights)
-        if preview:
-            log.info("writing preview.png ...")
-            render_preview(dec, tmp / "preview.png")
-            names.append("preview.png")
-        # the wall-clock accounted for: loading and writing (the summary itself aside) beside the stages
-        dec.timings["write"] = time.perf_counter() - t
-        dec.timings["io"] = dec.timings.get("load", 0.0) + dec.timings["write"]
-        names.append("summary.json")
-        write_summary(tmp / "summary.json", dec, files=names)
-    return [outdir / n for n in names]
-
-
-def write_rig_files(folder: Path, points, faces, skeleton, weights) -> list[str]:
-    """weights.npy, skeleton.json, rig.glb, skeleton.bvh and rig.txt (RigNet) into `folder`."""
-    import json
-
-    import numpy as np
-
-    from .export.bvh import write_bvh
-    from .export.gltf import write_rig_glb
-    from .export.rignet import write_rignet
-
-    skel = skeleton.as_dict()
-    np.save(folder / "weights.npy", np.asarray(weights, np.float32))
-    (folder / "skeleton.json").write_text(json.dumps(skel, indent=1) + "\n")
-    write_rig_glb(folder / "rig.glb", points, faces, skel, weights)
-    write_bvh(folder / "skeleton.bvh", skel)
-    write_rignet(folder / "rig.txt", skel, weights)
-    return ["weights.npy", "skeleton.json", "rig.glb", "skeleton.bvh", "rig.txt"]
 
 
 def _run_refine(args) -> int:
@@ -253,7 +109,7 @@ def _run_refine(args) -> int:
     summary["n_parts"] = n_parts
     summary["part_sizes"] = np.bincount(labels, minlength=n_parts).tolist()
     summary.setdefault("refinements", []).append(info)
-    with _staged(outdir) as (tmp, names):
+    with staged(outdir) as (tmp, names):
         write_labels(tmp / "labels.txt", labels)
         names.append("labels.txt")
         if faces is not None:  # per face of the file when the state knows the polygons
@@ -281,7 +137,7 @@ def _run_refine(args) -> int:
 
 
 def _run_pose(args) -> int:
-    from .skinning import parse_rotation
+    from .rigging.skinning import parse_rotation
 
     outdir = Path(args.outdir)
     need = [outdir / n for n in ("skeleton.json", "weights.npy", "modes.npz", "labels.txt")]
@@ -335,7 +191,7 @@ def _pose(args, rest, weights, skel, rotations: list):
     posed vertices ``(N, 3)`` and, fitted, each vertex's error ``(N,)`` over the diagonal (else None)."""
     import numpy as np
 
-    from .skinning import bone_transforms, fit_skinned_transforms, pose_vertices
+    from .rigging.skinning import bone_transforms, fit_skinned_transforms, pose_vertices
 
     if not args.from_mesh:
         transforms = bone_transforms(skel, rotations)

@@ -17,23 +17,23 @@ import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
 from . import __version__
-from .articulation import articulation, group_end, weighted_rigidity
-from .boundary import Supports, kernels_and_supports, optimize_boundaries
-from .clustering import Clustering, cluster, merge_small_parts
-from .creases import crease_normals, edge_capacities, snap_to_creases
-from .energy import arap_hessian, arap_operators
+from .analysis.articulation import articulation, group_end, weighted_rigidity
+from .analysis.energy import arap_hessian, arap_operators
+from .analysis.modes import compute_modes
+from .analysis.neighborhood import KINDS, neighborhood
+from .analysis.rigid_fit import fit_data, fit_parts, local_errors
 from .errors import InputError, check_int
-from .hierarchy import hierarchical_refinement, refine_part, relabel_leaves, settle_count
-from .local_modes import part_forms, update_forms
-from .merge import OVERSEGMENT, boundary_measures, merge_parts, merge_tree
-from .modes import compute_modes
-from .neighborhood import KINDS, neighborhood
 from .result import Decomposition
-from .rigid_fit import fit_data, fit_parts, local_errors
+from .rigging.skeleton import Skeleton, skeleton
+from .rigging.weights import association_weights
+from .segmentation.boundary import Supports, kernels_and_supports, optimize_boundaries
+from .segmentation.clustering import Clustering, cluster, merge_small_parts
+from .segmentation.creases import crease_normals, edge_capacities, snap_to_creases
+from .segmentation.hierarchy import hierarchical_refinement, refine_part, relabel_leaves, settle_count
+from .segmentation.local_modes import part_forms, update_forms
+from .segmentation.merge import OVERSEGMENT, boundary_measures, merge_parts, merge_tree
+from .segmentation.thickness import local_thickness
 from .shape import Prepared, Shape, as_shape, mesh_edges, pieces, prepare, vertex_normals
-from .skeleton import Skeleton, skeleton
-from .thickness import local_thickness
-from .weights import association_weights
 
 __all__ = ["decompose", "refine_saved_part", "rig", "rig_saved", "face_labels_from_vertices"]
 
@@ -71,18 +71,18 @@ def _lengths(points: np.ndarray, W: sp.spmatrix) -> sp.csr_matrix:
 
 
 def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsampled) -> dict:
-    """The graph, normals and thickness of :func:`modalparts.creases.snap_to_creases` on the
+    """The graph, normals and thickness of :func:`modalparts.segmentation.creases.snap_to_creases` on the
     analysis `points`, as its keyword arguments ``edges`` ``(E, 2)``, ``normals`` ``(n, 3)``
     and ``thickness`` ``(n,)``.
 
     A mesh cuts along its edges (for a subsample, its cells' adjacencies,
     `faces`) with the normals of its smoothed surface
-    (:func:`modalparts.creases.crease_normals`; a subsample's faces turned to
+    (:func:`modalparts.segmentation.creases.crease_normals`; a subsample's faces turned to
     agree with the input's vertex normals averaged over each analysis point's
     input vertices, `vertex_map`). A cloud cuts along its neighbourhood graph
     `W` with unsmoothed normals (smoothing flattens a thin part whose radius
     graph spans it from side to side). The thickness is
-    :func:`modalparts.thickness.local_thickness` with those normals (for a
+    :func:`modalparts.segmentation.thickness.local_thickness` with those normals (for a
     cloud, whose normals' orientation is estimated, without trusting it)."""
     n = len(points)
     if input_faces is not None and faces is not None:
@@ -187,12 +187,12 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
         merge stops at it (``count="support"``, starting from at least as
         many parts), or the hierarchy's leaves are merged or split until
         there are `n_parts` (``count="knee"``,
-        :func:`modalparts.hierarchy.settle_count`). The count can fall short
+        :func:`modalparts.segmentation.hierarchy.settle_count`). The count can fall short
         when a later stage empties a part, and stay above it when pieces of
         the shape cannot merge (logged).
     initial_parts : int or None, default=None
         Section 5's count: the over-segmentation that the merge starts from
-        (``count="support"``, default :data:`modalparts.merge.OVERSEGMENT`),
+        (``count="support"``, default :data:`modalparts.segmentation.merge.OVERSEGMENT`),
         or where the hierarchy starts (``count="knee"``, default `n_parts`,
         else the knee; needs `hierarchy` and `refine`).
     max_parts : int, default=20
@@ -214,19 +214,19 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
         How the part count is found. ``"support"``: Sec. 5 over-segments,
         Sec. 6.2 and the creases place the boundaries, then adjacent parts
         merge while their boundary is more likely no part boundary than one
-        (:mod:`modalparts.merge`; not in the paper). ``"knee"``: the paper's
+        (:mod:`modalparts.segmentation.merge`; not in the paper). ``"knee"``: the paper's
         knee of the error curve (Fig. 4) and, with `hierarchy`, the
         hierarchical refinement (Sec. 6.3). docs/DESIGN.md has the figures.
         Without `hierarchy` or `refine` the count is the knee's.
     hierarchy : bool, default=True
         The merge's tree (``count="support"``) or Sec. 6.3's refinement
-        (``count="knee"``, :func:`modalparts.hierarchy.hierarchical_refinement`);
+        (``count="knee"``, :func:`modalparts.segmentation.hierarchy.hierarchical_refinement`);
         without it, Sec. 5's knee and Sec. 6.2.
     creases : bool, default=True
         After Section 6 (with `refine`), move every boundary between two
         parts onto the cheapest cut across concave creases within a band
         around it, lengths counted in units of the local thickness
-        (:func:`modalparts.creases.snap_to_creases`; not in the paper).
+        (:func:`modalparts.segmentation.creases.snap_to_creases`; not in the paper).
     stiffness : (N,) float or None, default=None
         Per input vertex, a positive factor on the energy weights of its
         edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
@@ -587,7 +587,7 @@ class _Stage:
 
 
 def _support_parts(st: _Stage, cl, params: dict):
-    """The automatic count by merging (:mod:`modalparts.merge`): Sec. 6.2 on the
+    """The automatic count by merging (:mod:`modalparts.segmentation.merge`): Sec. 6.2 on the
     over-segmentation `cl`, its boundaries onto the creases, the merge, the
     creases once more. Returns what :func:`_after_modes` needs:
     ``(labels, boundary, tree, forms, forms_labels)``."""

@@ -21,7 +21,7 @@ from matplotlib.tri import Triangulation  # noqa: E402
 
 from .errors import InputError  # noqa: E402
 from .export.ply import adjacent_parts, part_colors  # noqa: E402
-from .skinning import joint_tree  # noqa: E402
+from .rigging.skinning import joint_tree  # noqa: E402
 
 __all__ = ["view_frame", "draw_shape", "preview", "parts_preview", "render_pose", "draw_bones"]
 
@@ -405,7 +405,7 @@ def render_error(path, points, faces, error, *, title: str, up=None) -> None:
 
 def draw_bones(ax, tree, A, frame) -> None:
     """Draw the bones (parent head to head, leaf head to tail) of `tree`
-    (:class:`modalparts.skinning.JointTree`) moved by transforms `A` (or at rest)."""
+    (:class:`modalparts.rigging.skinning.JointTree`) moved by transforms `A` (or at rest)."""
     J = len(tree.parents)
     A = np.broadcast_to(np.eye(4), (J, 4, 4)) if A is None else np.asarray(A, dtype=np.float64)
     # a joint's head moves with its own transform (it is the rotation's fixed point), its tail too

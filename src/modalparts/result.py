@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .clustering import Clustering
-from .modes import Modes
+from .analysis.modes import Modes
+from .segmentation.clustering import Clustering
 from .shape import Prepared, Shape
 
 __all__ = ["Decomposition"]
@@ -83,7 +83,7 @@ class Decomposition:
     @property
     def error_curve(self) -> dict:
         """The Fig. 4 curve: part counts, ``max_i l_i(U)`` and the knee score of its log
-        (key ``curvature``; :func:`modalparts.clustering.choose_count`)."""
+        (key ``curvature``; :func:`modalparts.segmentation.clustering.choose_count`)."""
         c = self.clustering
         return {
             "counts": c.counts.tolist(),

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from ..skinning import joint_tree
+from ..rigging.skinning import joint_tree
 
 __all__ = ["bvh_text", "write_bvh"]
 
@@ -37,7 +37,7 @@ def _fmt(v) -> str:
 
 
 def bvh_text(skeleton, *, frame_time: float = 1.0 / 30.0, root: str = "joint") -> str:
-    """The BVH file of `skeleton` (see :mod:`modalparts.skinning`) as a string.
+    """The BVH file of `skeleton` (see :mod:`modalparts.rigging.skinning`) as a string.
 
     Parameters
     ----------

@@ -32,8 +32,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
+from ..rigging.skinning import check_weights, joint_tree
 from ..shape import vertex_normals
-from ..skinning import check_weights, joint_tree
 
 __all__ = ["skin_attributes", "vertex_normals", "write_rig_glb"]
 
@@ -133,19 +133,19 @@ def write_rig_glb(path, vertices, faces, skeleton, weights, pose=None) -> None:
         file without issues; three.js loads it as unskinned ``Points``.
     skeleton : dict
         ``{"joints": [{"name", "position", "parent", "part", "tail"}, ...], "root"}``,
-        see :mod:`modalparts.skinning`.
+        see :mod:`modalparts.rigging.skinning`.
     weights : (N, J) float
         Column ``j`` for joint ``j``; each row's four largest are kept.
     pose : (J, 4, 4) float, default=None
         Rigid rest-to-pose transforms of the joints (as
-        :func:`~modalparts.skinning.fit_skinned_transforms` returns them),
+        :func:`~modalparts.rigging.skinning.fit_skinned_transforms` returns them),
         written as an animation of one keyframe; None writes no animation.
 
     Raises
     ------
     InputError
         On shapes that do not fit together, face indices out of range, a
-        skeleton that :func:`~modalparts.skinning.joint_tree` rejects, or a
+        skeleton that :func:`~modalparts.rigging.skinning.joint_tree` rejects, or a
         `pose` that is not rigid.
     """
     import pygltflib as g

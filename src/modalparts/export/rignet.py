@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..skinning import check_weights, joint_tree
+from ..rigging.skinning import check_weights, joint_tree
 
 __all__ = ["rignet_text", "write_rignet"]
 
@@ -34,7 +34,7 @@ def rignet_text(skeleton, weights, *, min_weight: float = 1e-4, max_influences: 
     ----------
     skeleton : dict
         ``{"joints": [{"name", "position", "parent", "part", "tail"}, ...], "root"}``
-        (see :mod:`modalparts.skinning`).
+        (see :mod:`modalparts.rigging.skinning`).
     weights : (N, J) float
         Column ``j`` for joint ``j``, rows >= 0.
     min_weight : float, default=1e-4

@@ -139,7 +139,7 @@ def nonrigid_fraction(points: np.ndarray, U: np.ndarray, groups: np.ndarray | No
     """For each field (column of `U`, (3n, K), on `points` (n, 3)) the share of its
     squared norm that no linearized rigid motion of all the points explains:
     0 for a field rigid on them, 1 for one orthogonal to every rigid motion.
-    With `groups` (K,) (:func:`modalparts.articulation.eigen_groups`), each
+    With `groups` (K,) (:func:`modalparts.analysis.articulation.eigen_groups`), each
     field gets its eigenspace's share (the sums of the residuals and norms over
     the group's fields), the same for any basis of it."""
     n = len(points)

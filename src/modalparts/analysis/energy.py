@@ -122,7 +122,7 @@ def arap_hessian(points: np.ndarray, W: sp.spmatrix, *, ops: ArapOperators | Non
     ----------
     points : (N, 3) float64
     W : (N, N) sparse
-        Symmetric neighbourhood weights (:func:`modalparts.neighborhood`).
+        Symmetric neighbourhood weights (:func:`modalparts.analysis.neighborhood`).
 
     Returns
     -------

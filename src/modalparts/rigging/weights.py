@@ -34,10 +34,10 @@ import logging
 import numpy as np
 import scipy.sparse as sp
 
-from .boundary import Supports
-from .energy import ArapOperators
-from .local_modes import local_fields, part_forms
-from .rigid_fit import fit_data, fit_parts
+from ..analysis.energy import ArapOperators
+from ..analysis.rigid_fit import fit_data, fit_parts
+from ..segmentation.boundary import Supports
+from ..segmentation.local_modes import local_fields, part_forms
 
 __all__ = ["association_weights", "simplex_least_squares", "smooth_weights"]
 
@@ -126,7 +126,8 @@ def association_weights(
     points : (N, 3) float64
     U : (3N, K) float64   the global modes
     labels : (N,) int64   the decomposition, parts 0..J-1
-    supports : Supports   kernels and supports of these parts (:func:`modalparts.boundary.kernels_and_supports`)
+    supports : Supports   kernels and supports of these parts
+        (:func:`modalparts.segmentation.boundary.kernels_and_supports`)
     graph : (N, N) sparse   the neighbourhood graph (for the smoothing)
     n_fields : int, default=20   locally optimized fields per group
     blend : float, default=0.015   width of the Laplacian smoothing, as a fraction of the
@@ -136,7 +137,7 @@ def association_weights(
         0 skips the smoothing
     max_group : int, default=6   a point's group keeps at most this many parts (its own
         and the others of lowest id), which bounds the exact solve
-    forms : (A, S) or None   :func:`modalparts.local_modes.part_forms` of `labels`, if known
+    forms : (A, S) or None   :func:`modalparts.segmentation.local_modes.part_forms` of `labels`, if known
     """
     labels = np.asarray(labels)
     n = len(labels)

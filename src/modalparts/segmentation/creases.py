@@ -41,8 +41,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from ..shape import vertex_normals
 from .clustering import label_pairs
-from .shape import vertex_normals
 
 __all__ = ["cloud_normals", "crease_normals", "edge_capacities", "snap_to_creases", "taubin_smooth"]
 
@@ -56,7 +56,7 @@ def edge_capacities(points: np.ndarray, normals: np.ndarray, edges: np.ndarray, 
     ends, ``eta`` 1 across a concave edge and `convex` across a convex one
     (Katz and Tal 2003): cutting across a concave crease is cheap, across a
     convex ridge nearly as dear as across a flat stretch. With `thickness`
-    ``(n,)`` (:func:`modalparts.thickness.local_thickness`) the length is
+    ``(n,)`` (:func:`modalparts.segmentation.thickness.local_thickness`) the length is
     measured in units of the local thickness, so that a ring around a limb
     costs the same wherever the limb is cut and a thin neck is no cheaper
     than a thick one: only the creases choose (docs/DESIGN.md)."""

@@ -11,8 +11,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from .errors import InputError, check_int
-from .shape import mesh_edges
+from ..errors import InputError, check_int
+from ..shape import mesh_edges
 
 __all__ = ["neighborhood", "graph_weights", "default_radius", "KINDS"]
 

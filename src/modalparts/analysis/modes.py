@@ -34,8 +34,8 @@ import scipy.sparse.linalg as spla
 from scipy.sparse import csgraph
 from threadpoolctl import ThreadpoolController, threadpool_limits
 
+from ..errors import InputError, SolverError, check_int
 from .articulation import DEGENERATE_RTOL, eigen_groups
-from .errors import InputError, SolverError, check_int
 
 __all__ = ["Modes", "compute_modes", "rigid_motions", "factorize", "available_backends"]
 
@@ -275,7 +275,7 @@ def _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol, *, check=4, round
 
 def whole_eigenspaces(values: np.ndarray, n: int) -> int:
     """How many of the ascending `values` to keep, at most `n`, so that the cut
-    does not split a degenerate eigenspace (:func:`~modalparts.articulation.eigen_groups`):
+    does not split a degenerate eigenspace (:func:`~modalparts.analysis.articulation.eigen_groups`):
     `n` when value ``n - 1`` and value ``n`` (the one after the cut, if given) differ,
     else the start of their eigenspace, unless that would keep nothing."""
     n = int(min(n, len(values)))

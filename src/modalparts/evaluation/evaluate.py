@@ -3,7 +3,7 @@
 Scores any tool's face segmentation (a Princeton ``.seg`` file: one integer
 label per face, in the mesh file's face order) against human segmentations
 with the four measures of the Princeton Segmentation Benchmark
-(:mod:`modalparts.metrics`) and prints them as a small table, or as JSON.
+(:mod:`modalparts.evaluation.metrics`) and prints them as a small table, or as JSON.
 A folder in place of a human ``.seg`` stands for all the ``.seg`` files in it.
 No math here; user errors are :class:`~modalparts.errors.InputError`.
 """
@@ -19,13 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = ["add_parser", "run", "read_face_labels", "human_files", "format_table"]
 
 log = logging.getLogger(__name__)
 
-#: (key in the result of :func:`modalparts.metrics.evaluate`, row title)
+#: (key in the result of :func:`modalparts.evaluation.metrics.evaluate`, row title)
 ROWS = (
     ("cut_discrepancy", "Cut Discrepancy"),
     ("hamming", "Hamming Distance"),
@@ -137,7 +137,7 @@ def human_files(paths) -> list[Path]:
 
 
 def format_table(scores: dict, title: str = "") -> str:
-    """The scores of :func:`modalparts.metrics.evaluate` as a two-column text table."""
+    """The scores of :func:`modalparts.evaluation.metrics.evaluate` as a two-column text table."""
     width = max(len(name) for _, name in ROWS)
     lines = [title] if title else []
     lines.append(f"{'measure':<{width}}  score")
@@ -156,8 +156,8 @@ def run(args) -> int:
         0. Every user error raises :class:`~modalparts.errors.InputError`
         (the command line shows it in one line and exits with 2).
     """
+    from ..shape import load
     from .metrics import evaluate
-    from .shape import load
 
     mesh_path = Path(args.mesh)
     shape = load(mesh_path)

@@ -8,13 +8,13 @@ parts i and j say how likely it is a part boundary; each is free of the
 shape's scale and of its sampling:
 
 - *crease*: the mean concavity factor of the cut's edges (Katz and Tal's
-  ``1 / (1 + d / mean d)`` of :func:`modalparts.creases.edge_capacities`),
+  ``1 / (1 + d / mean d)`` of :func:`modalparts.segmentation.creases.edge_capacities`),
   weighted by their length in units of the local thickness: 1 across a flat
   or convex stretch, small along a concave crease (the minima rule);
 - *thickness change*: ``|median log t_i - median log t_j|`` of the two parts'
-  local thickness (:mod:`modalparts.thickness`): a limb leaves a body;
+  local thickness (:mod:`modalparts.segmentation.thickness`): a limb leaves a body;
 - *participation* of the union's softest field that is not rigid on it
-  (Eq. 13, :func:`modalparts.hierarchy.softest_participation`): near 1 when it
+  (Eq. 13, :func:`modalparts.segmentation.hierarchy.softest_participation`): near 1 when it
   bends the union all along, no joint between the two; low when its
   deformation gathers at a joint.
 
@@ -64,7 +64,7 @@ def boundary_measures(points: np.ndarray, edges: np.ndarray, cost: np.ndarray,
                       thickness: np.ndarray) -> BoundaryMeasures:
     """The per-edge and per-point inputs of the crease and thickness measures.
 
-    `cost` is :func:`modalparts.creases.edge_capacities` of `edges` with
+    `cost` is :func:`modalparts.segmentation.creases.edge_capacities` of `edges` with
     `thickness` (so the crease measure reads the same cuts the creases stage makes)."""
     edges = np.asarray(edges, np.int64).reshape(-1, 2)
     t = np.asarray(thickness, np.float64)
@@ -161,7 +161,7 @@ def join_parts(labels: np.ndarray, A: np.ndarray, S: np.ndarray, i: int, j: int)
 
 
 def merge_tree(n_leaves: int, merges: list, leaf_sizes, labels: np.ndarray) -> list[dict]:
-    """The hierarchy of the merges, nodes in the fields of :class:`modalparts.hierarchy.Node`
+    """The hierarchy of the merges, nodes in the fields of :class:`modalparts.segmentation.hierarchy.Node`
     (``id, parent, depth, kappa1, size, part, gain``) and ``children`` and ``p``
     (the merge's P(boundary)). Nodes 0..n_leaves-1 are the parts of the
     over-segmentation (`leaf_sizes`), each merge adds one; the nodes that are

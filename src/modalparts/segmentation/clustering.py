@@ -26,9 +26,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from .errors import InputError, check_int
-from .rigid_fit import FitData, _indicator, assigned_errors, fit_parts, fit_sets, local_errors
-from .shape import nearest_seed, spread_sample
+from ..analysis.rigid_fit import FitData, _indicator, assigned_errors, fit_parts, fit_sets, local_errors
+from ..errors import InputError, check_int
+from ..shape import nearest_seed, spread_sample
 
 __all__ = ["Clustering", "cluster", "lloyd", "choose_count", "connected_assign"]
 
@@ -395,7 +395,7 @@ def cluster(
 
     Parameters
     ----------
-    data : FitData   fields and weights (:func:`modalparts.rigid_fit.fit_data`)
+    data : FitData   fields and weights (:func:`modalparts.analysis.rigid_fit.fit_data`)
     rigidity : (N,) float64   ``E_i(U)`` (Eq. 11 over Eq. 8): where seeds go
     graph, lengths : (N, N) sparse   the neighbourhood graph (its pattern) and its edge lengths (region growing)
     n_parts : int or None, default=None   part count; ``None`` chooses it from the error curve (Fig. 4)

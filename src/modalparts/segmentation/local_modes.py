@@ -29,8 +29,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from .articulation import articulation, group_end
-from .energy import ArapOperators
+from ..analysis.articulation import articulation, group_end
+from ..analysis.energy import ArapOperators
 
 __all__ = ["LocalFields", "part_forms", "update_forms", "reduced_eigenproblem", "local_fields", "region_fields"]
 

@@ -20,11 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .articulation import eigen_groups, group_end, participation
+from ..analysis.articulation import eigen_groups, group_end, participation
+from ..analysis.energy import ArapOperators, local_rigidity
+from ..analysis.rigid_fit import fit_data, nonrigid_fraction
 from .clustering import cluster, label_pairs
-from .energy import ArapOperators, local_rigidity
 from .local_modes import LocalFields, local_fields, part_forms, reduced_eigenproblem, region_fields
-from .rigid_fit import fit_data, nonrigid_fraction
 
 __all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "nonrigid_fields",
            "relabel_leaves", "settle_count", "smallest_kappa", "softest_participation", "split_gain"]
@@ -80,16 +80,16 @@ def refine_part(
     eigenvalue of Eq. 13 among the region's fields that are not rigid on it.
 
     Fields rigid on the region up to `rigid_share` of their norm
-    (:func:`modalparts.rigid_fit.nonrigid_fraction`) are dropped: their energy
+    (:func:`modalparts.analysis.rigid_fit.nonrigid_fraction`) are dropped: their energy
     in ``H_I`` comes only from the edges that leave the region (docs/DESIGN.md,
     "Hierarchical refinement's stops"). With
     `stop`, a region whose ``kappa1`` exceeds it is returned whole; so is,
     with `max_participation`, a region whose softest field deforms more than
-    that share of its points (:func:`modalparts.articulation.participation`:
+    that share of its points (:func:`modalparts.analysis.articulation.participation`:
     it bends the region all along, there is no joint to cut). `forms`: the
     region's ``(U^T H_I U, U^T S_I U)`` if known (:func:`part_forms`).
     `iterations`, `restarts` and `error_quantile` go to
-    :func:`modalparts.clustering.cluster`."""
+    :func:`modalparts.segmentation.clustering.cluster`."""
     if forms is None:
         A, S = part_forms(ops, U, np.where(region, 0, -1), 1)
         forms = (A[0], S[0])
@@ -113,7 +113,7 @@ def refine_part(
 
 def nonrigid_fields(ops: ArapOperators, points: np.ndarray, U: np.ndarray, region: np.ndarray, A: np.ndarray,
                     S: np.ndarray, *, n_fields: int, rigid_share: float = 0.02) -> LocalFields:
-    """:func:`modalparts.local_modes.local_fields` of the region without the fields rigid on
+    """:func:`modalparts.segmentation.local_modes.local_fields` of the region without the fields rigid on
     it up to `rigid_share` of their norm (:func:`refine_part` says why); the
     articulation weights renormalized over the fields kept."""
     lf = local_fields(ops, U, region, A, S, n_fields=n_fields)
@@ -130,7 +130,7 @@ def nonrigid_fields(ops: ArapOperators, points: np.ndarray, U: np.ndarray, regio
 def _nonrigid_on(points: np.ndarray, Z: np.ndarray, region: np.ndarray, rigid_share: float,
                  groups: np.ndarray | None = None) -> np.ndarray:
     """Which fields (columns of `Z`, (3N, K)) no rigid motion of the region's points
-    explains up to `rigid_share` of their norm there (:func:`modalparts.rigid_fit.nonrigid_fraction`;
+    explains up to `rigid_share` of their norm there (:func:`modalparts.analysis.rigid_fit.nonrigid_fraction`;
     with `groups`, a degenerate eigenspace's fields are kept or dropped together)."""
     idx = np.flatnonzero(region)
     K = Z.shape[1]
@@ -139,7 +139,7 @@ def _nonrigid_on(points: np.ndarray, Z: np.ndarray, region: np.ndarray, rigid_sh
 
 def softest_participation(ops: ArapOperators, points: np.ndarray, U: np.ndarray, region: np.ndarray, A: np.ndarray,
                           S: np.ndarray, *, n_fields: int, rigid_share: float = 0.02) -> float | None:
-    """:func:`modalparts.articulation.participation` on the region of its softest field
+    """:func:`modalparts.analysis.articulation.participation` on the region of its softest field
     not rigid on it, among its `n_fields` softest (None if all are rigid):
     what :func:`nonrigid_fields` and its first field's rigidity would give,
     without the other fields' rigidity and articulation weights."""
@@ -195,7 +195,7 @@ def hierarchical_refinement(
 
     Parameters
     ----------
-    ops : ArapOperators   the shape's operators (:mod:`modalparts.energy`)
+    ops : ArapOperators   the shape's operators (:mod:`modalparts.analysis.energy`)
     points : (N, 3) float64
     U : (3N, K) float64   the modes that drive the clustering
     lambda_max : float   ``lambda_Nt``, the largest of their eigenvalues
@@ -218,7 +218,7 @@ def hierarchical_refinement(
         noisy part's highest errors are noise, not its joints).
 
     A part's clustering runs 4 Lloyd iterations per count and one start (the top level: 8 and two,
-    :func:`modalparts.clustering.cluster`); the merge and the second boundary pass settle what they leave.
+    :func:`modalparts.segmentation.clustering.cluster`); the merge and the second boundary pass settle what they leave.
 
     Returns ``(labels, nodes, forms)``: the final labels ``0..L-1``, the tree
     (roots are the input parts, depth 0; a leaf's ``part`` is its final

@@ -22,10 +22,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from ..analysis.energy import ArapOperators
+from ..analysis.rigid_fit import FitData, assigned_errors, fit_data, fit_parts, local_errors
 from .clustering import lloyd
-from .energy import ArapOperators
 from .local_modes import local_fields, part_forms
-from .rigid_fit import FitData, assigned_errors, fit_data, fit_parts, local_errors
 
 __all__ = ["Supports", "kernels_and_supports", "patch_groups", "optimize_boundaries"]
 
@@ -103,8 +103,8 @@ def optimize_boundaries(
         and supports (those of the initial clustering); all by default
     labels : (N,) int64   the initial decomposition (every point labelled)
     graph : (N, N) sparse   neighbourhood graph
-    forms : (A, S) or None   :func:`modalparts.local_modes.part_forms` of `labels`, if known
-    data : FitData or None   :func:`modalparts.rigid_fit.fit_data` of the `cluster_modes` lowest modes,
+    forms : (A, S) or None   :func:`modalparts.segmentation.local_modes.part_forms` of `labels`, if known
+    data : FitData or None   :func:`modalparts.analysis.rigid_fit.fit_data` of the `cluster_modes` lowest modes,
         if known
 
     Returns

@@ -21,8 +21,8 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from .errors import InputError
-from .shape import check_faces, check_points
+from ..errors import InputError
+from ..shape import check_faces, check_points
 
 __all__ = [
     "MEASURES",

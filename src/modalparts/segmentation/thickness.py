@@ -10,7 +10,7 @@ ball. Works on mesh vertices and point clouds alike (it needs outward normals
 only). The radii are then smoothed in log space along the surface graph, so
 that a sampling artefact does not read as a change of thickness.
 
-Used by the crease cuts (:mod:`modalparts.creases`): the cost of cutting across
+Used by the crease cuts (:mod:`modalparts.segmentation.creases`): the cost of cutting across
 an edge is divided by the thickness there, so that a cut is judged by its
 shape and not by its length (docs/DESIGN.md, "Cuts judged by their shape").
 """

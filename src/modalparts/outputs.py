@@ -1,0 +1,95 @@
+"""The files of a result folder, written atomically (what `modalparts decompose`, `refine` and
+`batch` write): the parts, the modes, the rig and the preview, summary.json last."""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+__all__ = ["RESULT_FILES", "staged", "write_outputs", "write_rig_files"]
+
+log = logging.getLogger("modalparts")
+
+
+# every file 'decompose' and 'refine' write into a result folder
+RESULT_FILES = ("labels.txt", "faces.seg", "parts.ply", "modes.npz", "weights.npy", "skeleton.json", "rig.glb",
+                "skeleton.bvh", "rig.txt", "preview.png", "summary.json")
+
+
+@contextmanager
+def staged(outdir: Path):
+    """A temporary folder inside `outdir` and the list of file names written there. When the
+    block succeeds the files move into `outdir`, summary.json last (an earlier one is removed
+    first, so a half-updated folder never looks complete, and so are the earlier result's files
+    that this one does not write: a run without the rig leaves no old rig beside the new parts);
+    the folder is removed either way."""
+    tmp = Path(tempfile.mkdtemp(prefix=".modalparts-", dir=outdir))
+    names: list[str] = []
+    try:
+        yield tmp, names
+        (outdir / "summary.json").unlink(missing_ok=True)
+        for name in set(RESULT_FILES) - set(names):
+            (outdir / name).unlink(missing_ok=True)
+        for name in sorted(names, key=lambda n: n == "summary.json"):  # stable: the others keep their order
+            os.replace(tmp / name, outdir / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
+    """Write every output into `outdir`, atomically: all files go to a
+    temporary folder first and are moved in at the end, summary.json last."""
+    from .export import adjacent_parts, part_colors, write_labels, write_ply, write_seg, write_summary
+    from .export.seg import polygon_labels
+    from .export.state import save_state
+    from .render import preview as render_preview
+
+    t = time.perf_counter()
+    outdir.mkdir(parents=True, exist_ok=True)
+    with staged(outdir) as (tmp, names):
+        write_labels(tmp / "labels.txt", dec.labels)
+        names.append("labels.txt")
+        if dec.face_labels is not None:  # one label per face of the file, a quad's two triangles one
+            write_seg(tmp / "faces.seg", polygon_labels(dec.face_labels, dec.shape.polygon_of))
+            names.append("faces.seg")
+        colors = part_colors(dec.n_parts, adjacent_parts(dec.point_labels, dec.weights))  # as the preview's
+        write_ply(tmp / "parts.ply", dec.shape.points, dec.shape.faces, colors[dec.labels])
+        names.append("parts.ply")
+        save_state(tmp / "modes.npz", dec)
+        names.append("modes.npz")
+        if dec.skeleton is not None:
+            names += write_rig_files(tmp, dec.shape.points, dec.shape.faces, dec.skeleton, dec.skin_weights)
+        if preview:
+            log.info("writing preview.png ...")
+            render_preview(dec, tmp / "preview.png")
+            names.append("preview.png")
+        # the wall-clock accounted for: loading and writing (the summary itself aside) beside the stages
+        dec.timings["write"] = time.perf_counter() - t
+        dec.timings["io"] = dec.timings.get("load", 0.0) + dec.timings["write"]
+        names.append("summary.json")
+        write_summary(tmp / "summary.json", dec, files=names)
+    return [outdir / n for n in names]
+
+
+def write_rig_files(folder: Path, points, faces, skeleton, weights) -> list[str]:
+    """weights.npy, skeleton.json, rig.glb, skeleton.bvh and rig.txt (RigNet) into `folder`."""
+    import json
+
+    import numpy as np
+
+    from .export.bvh import write_bvh
+    from .export.gltf import write_rig_glb
+    from .export.rignet import write_rignet
+
+    skel = skeleton.as_dict()
+    np.save(folder / "weights.npy", np.asarray(weights, np.float32))
+    (folder / "skeleton.json").write_text(json.dumps(skel, indent=1) + "\n")
+    write_rig_glb(folder / "rig.glb", points, faces, skel, weights)
+    write_bvh(folder / "skeleton.bvh", skel)
+    write_rignet(folder / "rig.txt", skel, weights)
+    return ["weights.npy", "skeleton.json", "rig.glb", "skeleton.bvh", "rig.txt"]

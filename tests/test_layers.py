@@ -1,0 +1,78 @@
+"""The package's import graph runs in layers, with no cycle (docs/DESIGN.md, "Architecture").
+
+Every relative import of every module (those inside functions too) must point to a room of a
+lower layer or to the module's own room; a room is a subpackage (``analysis``, ``segmentation``,
+``rigging``, ``evaluation``, ``export``) or a top-level module.
+"""
+
+import ast
+from pathlib import Path
+
+import modalparts
+
+PACKAGE = Path(modalparts.__file__).parent
+
+#: lowest first; rooms of one layer do not import each other
+LAYERS = (
+    ("errors",),
+    ("readers",),
+    ("shape",),
+    ("analysis", "evaluation"),
+    ("segmentation", "arguments"),
+    ("rigging",),
+    ("result",),
+    ("pipeline",),
+    ("export",),
+    ("render",),
+    ("outputs",),
+    ("batch",),
+    ("cli",),
+    ("__main__",),
+)
+LEVEL = {room: k for k, rooms in enumerate(LAYERS) for room in rooms}
+
+
+def _room(parts: list[str]) -> str:
+    return parts[1] if len(parts) > 1 else "modalparts"
+
+
+def import_arrows() -> set[tuple[str, str]]:
+    """``(from room, to room)`` of every relative import between two rooms of the package."""
+    arrows = set()
+    for path in PACKAGE.rglob("*.py"):
+        parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+        package = parts[:-1]  # an __init__'s package is its folder, as a module's is
+        here = _room(parts[:-1] if parts[-1] == "__init__" else parts)
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.ImportFrom) or not node.level:
+                continue
+            target = package[:len(package) - node.level + 1] + (node.module.split(".") if node.module else [])
+            if node.module is None and len(target) == 1:  # `from . import __version__`
+                continue
+            there = _room(target)
+            if there != here:
+                arrows.add((here, there))
+    return arrows
+
+
+def test_every_room_has_a_layer():
+    rooms = {p.stem if p.is_file() else p.name for p in PACKAGE.iterdir()
+             if (p.suffix == ".py" and p.stem != "__init__") or (p.is_dir() and (p / "__init__.py").exists())}
+    assert rooms == set(LEVEL)
+
+
+def test_imports_point_down():
+    upward = sorted((a, b) for a, b in import_arrows() if a != "modalparts" and LEVEL[a] <= LEVEL[b])
+    assert upward == []
+
+
+def test_the_check_sees_an_upward_import(tmp_path, monkeypatch):
+    # the test above can fail: a stage module importing the pipeline is caught
+    fake = tmp_path / "modalparts"
+    (fake / "analysis").mkdir(parents=True)
+    (fake / "__init__.py").write_text("")
+    (fake / "analysis" / "__init__.py").write_text("")
+    (fake / "analysis" / "modes.py").write_text("def f():\n    from ..pipeline import decompose\n")
+    (fake / "pipeline.py").write_text("from .analysis.modes import f\n")
+    monkeypatch.setitem(globals(), "PACKAGE", fake)
+    assert import_arrows() == {("analysis", "pipeline"), ("pipeline", "analysis")}
