@@ -9,7 +9,9 @@ Cases (issue 18 targets in brackets):
 - ``horse-48k``: ``DATA/meshes/horse-48k.ply`` [<= 6 s, <= CGAL];
 - ``cloud-1m``: 1,000,000 points sampled from horse-48k's surface, as ``.npy`` [<= 20 s].
 Each run is ``modalparts decompose INPUT -o OUT`` in a fresh process (every output written, the preview
-included); wall-clock from start to exit, peak memory the child's max RSS [<= 2 GB]. The stage timings are
+included), with ``--backend splu``, the factorization of the default install (``pip install .`` has no
+CHOLMOD), unless the extra options name a backend (``-- --backend auto`` for this machine's fastest); the
+backend used is a column. Wall-clock from start to exit, peak memory the child's max RSS [<= 2 GB]. The stage timings are
 read from ``summary.json``; "outside" is the wall-clock the stages do not account for (start-up, loading,
 writing). CGAL (``sdf_seg_boostgc MESH 5 OUT.seg``, one thread) runs on the same meshes when ``--cgal``
 points at a built binary (``../shared/peers/cgal_sdf/build.sh``).
@@ -83,19 +85,21 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs per case; the fastest is reported")
     ap.add_argument("extra", nargs="*", help="options passed to decompose (after --)")
     args = ap.parse_args(argv)
+    extra = list(args.extra) if any(a.startswith("--backend") for a in args.extra) else ["--backend", "splu",
+                                                                                          *args.extra]
     work = Path(tempfile.mkdtemp(prefix="mp-speed-")) if args.out is None else args.out
     work.mkdir(parents=True, exist_ok=True)
     inputs = make_inputs(args.data, work, args.cases)
-    lines = ["| case | vertices | analysed | wall (s) | target | peak MB | modes | clustering | boundary+hierarchy"
-             "+creases | rig | outside the stages | CGAL SDF wall (s) | ours / CGAL |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| case | vertices | analysed | backend | wall (s) | target | peak MB | modes | clustering | "
+             "boundary+hierarchy+creases | rig | outside the stages | CGAL SDF wall (s) | ours / CGAL |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for case, path in inputs.items():
         runs = []
         for r in range(args.repeat):
             out = work / f"{case}-out-{r}"
             # the memory of each case is measured alone: a fresh interpreter that runs only this child
             probe = [sys.executable, "-c", PROBE, "modalparts", "-q", "decompose", str(path), "-o", str(out),
-                     *args.extra]
+                     *extra]
             proc = subprocess.run(probe, capture_output=True, text=True)
             if proc.returncode != 0:
                 raise SystemExit(f"speed.py: {case} failed: {proc.stderr.strip().splitlines()[-1:]}")
@@ -111,7 +115,8 @@ def main(argv=None) -> int:
             cw, cp = wall_clock([str(args.cgal), str(path), "5", str(work / f"{case}-cgal.seg")])
             if cp.returncode == 0:
                 cgal, ratio = f"{cw:.1f}", f"{wall / cw:.2f}"
-        lines.append(f"| {case} | {s['n_points']} | {s['n_analysis_points']} | {wall:.1f} | {TARGETS[case]:g} | "
+        backend = s.get("parameters", {}).get("backend", "?")
+        lines.append(f"| {case} | {s['n_points']} | {s['n_analysis_points']} | {backend} | {wall:.1f} | {TARGETS[case]:g} | "
                      f"{peak:.0f} | {t.get('hessian', 0) + t.get('modes', 0):.1f} | {t.get('clustering', 0):.1f} | "
                      f"{later:.1f} | "
                      f"{t.get('rig', 0):.1f} | {wall - t['total']:.1f} | {cgal} | {ratio} |")

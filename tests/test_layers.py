@@ -1,4 +1,5 @@
-"""The package's import graph runs in layers, with no cycle (docs/DESIGN.md, "Architecture").
+"""The package's import graph runs in layers, with no cycle (docs/DESIGN.md, "Architecture"), and
+no function is longer than 80 lines.
 
 Every relative import of every module (those inside functions too) must point to a room of a
 lower layer or to the module's own room; a room is a subpackage (``analysis``, ``segmentation``,
@@ -76,3 +77,12 @@ def test_the_check_sees_an_upward_import(tmp_path, monkeypatch):
     (fake / "pipeline.py").write_text("from .analysis.modes import f\n")
     monkeypatch.setitem(globals(), "PACKAGE", fake)
     assert import_arrows() == {("analysis", "pipeline"), ("pipeline", "analysis")}
+
+
+def test_no_function_longer_than_80_lines():
+    long = []
+    for path in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 80:
+                long.append(f"{path.relative_to(PACKAGE)}:{node.name}")
+    assert long == []

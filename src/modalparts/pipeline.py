@@ -178,64 +178,34 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     Parameters
     ----------
     shape : Shape, path or (N, 3) array
-    n_modes : int, default=70
-        Non-trivial modes used (``N_t``; the paper's ~100 part the same on
-        psb-wide at 1.7 times the eigensolve, docs/DESIGN.md).
+    n_modes : int, default=70   non-trivial modes used (``N_t``; docs/DESIGN.md, "70 modes")
     n_parts : int or None, default=None
-        Part count of the result; ``None`` finds it (see `count`), for each
-        separate piece of a mesh as if it were alone (:func:`_by_piece`). Given, the
-        merge stops at it (``count="support"``, starting from at least as
-        many parts), or the hierarchy's leaves are merged or split until
-        there are `n_parts` (``count="knee"``,
-        :func:`modalparts.segmentation.hierarchy.settle_count`). The count can fall short
-        when a later stage empties a part, and stay above it when pieces of
-        the shape cannot merge (logged).
+        The result's part count; ``None`` finds it (`count`), each separate piece of a mesh as if
+        alone. Given, the merge stops at it (``"support"``) or the hierarchy's leaves are merged or
+        split to it (``"knee"``); a later stage that empties a part, or pieces that cannot merge,
+        leave it short or above (logged).
     initial_parts : int or None, default=None
-        Section 5's count: the over-segmentation that the merge starts from
-        (``count="support"``, default :data:`modalparts.segmentation.merge.OVERSEGMENT`),
-        or where the hierarchy starts (``count="knee"``, default `n_parts`,
-        else the knee; needs `hierarchy` and `refine`).
-    max_parts : int, default=20
-        Largest count the knee is looked for among (``count="knee"``).
+        Sec. 5's count: the over-segmentation the merge starts from (``"support"``, default
+        :data:`modalparts.segmentation.merge.OVERSEGMENT`), or the hierarchy's start (``"knee"``).
+    max_parts : int, default=20   largest count the knee is looked for among (``"knee"``)
     neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"
-    radius : float or None, default=None
-        Ball radius for ``"radius"`` (default from the point spacing).
-    k : int, default=10
-        Neighbour count for ``"knn"``.
-    max_points : int, default=5000
-        Larger inputs are analysed on a well-spread subsample of about this size.
-    backend : {"auto", "cholmod", "splu"}, default="auto"
-        Sparse factorization of the eigensolver.
-    cluster_modes : int or None, default=20
-        How many of the lowest modes drive the clustering (Sec. 5.2);
-        ``None`` uses all (the paper). The boundary optimization uses the
-        span of all modes (docs/DESIGN.md).
+    radius : float or None   ball radius of ``"radius"`` (default: from the point spacing)
+    k : int, default=10   neighbour count of ``"knn"``
+    max_points : int, default=5000   larger inputs are analysed on a well-spread subsample this size
+    backend : {"auto", "cholmod", "splu"}, default="auto"   the eigensolver's sparse factorization
+    cluster_modes : int or None, default=20   lowest modes that drive Sec. 5.2 (``None``: all, the paper's)
     count : {"support", "knee"}, default="support"
-        How the part count is found. ``"support"``: Sec. 5 over-segments,
-        Sec. 6.2 and the creases place the boundaries, then adjacent parts
-        merge while their boundary is more likely no part boundary than one
-        (:mod:`modalparts.segmentation.merge`; not in the paper). ``"knee"``: the paper's
-        knee of the error curve (Fig. 4) and, with `hierarchy`, the
-        hierarchical refinement (Sec. 6.3). docs/DESIGN.md has the figures.
-        Without `hierarchy` or `refine` the count is the knee's.
-    hierarchy : bool, default=True
-        The merge's tree (``count="support"``) or Sec. 6.3's refinement
-        (``count="knee"``, :func:`modalparts.segmentation.hierarchy.hierarchical_refinement`);
-        without it, Sec. 5's knee and Sec. 6.2.
+        ``"support"``: over-segment, place the boundaries (Sec. 6.2, creases), merge adjacent parts
+        while their boundary is more likely none (:mod:`modalparts.segmentation.merge`; not in the
+        paper). ``"knee"``: the knee of Fig. 4 and, with `hierarchy`, Sec. 6.3's refinement.
+    hierarchy : bool, default=True   the merge's tree (``"support"``) or Sec. 6.3 (``"knee"``)
     creases : bool, default=True
-        After Section 6 (with `refine`), move every boundary between two
-        parts onto the cheapest cut across concave creases within a band
-        around it, lengths counted in units of the local thickness
+        Move every boundary onto the cheapest cut across concave creases near it
         (:func:`modalparts.segmentation.creases.snap_to_creases`; not in the paper).
-    stiffness : (N,) float or None, default=None
-        Per input vertex, a positive factor on the energy weights of its
-        edges (the paper's Sec. 9): below 1 softens, e.g. at a joint the
-        decomposition should cut.
-    refine : bool, default=True
-        Section 6: optimize the boundaries between parts (Sec. 6.2) and, with
-        ``count="knee"`` and `hierarchy`, refine them (Sec. 6.3).
-    rigging : bool, default=True
-        Association weights and skeleton (Sec. 7).
+    stiffness : (N,) float or None
+        Per input vertex, a positive factor on its edges' energy weights (Sec. 9): below 1 softens.
+    refine : bool, default=True   Sec. 6.2's boundary optimization (and Sec. 6.3 with ``"knee"``)
+    rigging : bool, default=True   association weights and skeleton (Sec. 7)
     rng : int or numpy.random.Generator, default=0
 
     Returns

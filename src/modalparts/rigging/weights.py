@@ -159,32 +159,10 @@ def association_weights(
     for gi in multi:
         parts = np.flatnonzero(groups[gi])
         pts = np.flatnonzero(inverse == gi)
-        region = np.isin(labels, parts)
-        lf = local_fields(ops, U, region, A[parts].sum(0), S[parts].sum(0), n_fields=n_fields,
-                          with_articulation=False)
-        if len(lf.kappa) == 0:
-            continue
-        K = lf.fields.shape[1]
-        Z3 = lf.fields.reshape(n, 3, K)
-        idx = np.flatnonzero(region)
-        data = fit_data(points[idx], Z3[idx].reshape(-1, K), np.ones(K))
-        # each part's kernel (all of the part if its kernel is empty)
-        kl = np.full(len(idx), -1, np.int64)
-        for k, j in enumerate(parts):
-            kern = (labels[idx] == j) & (supports.kernel[idx] == j)
-            if not kern.any():
-                kern = labels[idx] == j
-            kl[kern] = k
-        X = fit_parts(data, kl, len(parts))  # (g, 6, K): cbar, c per field
-        # displacement of the group's points under each kernel motion: t = cbar + c x p
-        P = data.P[np.searchsorted(idx, pts)]  # the fit's own coordinates (a point's group holds its part)
-        cbar, c = X[:, :3], X[:, 3:]  # (g, 3, K)
-        T = cbar[None] + np.cross(c[None].transpose(0, 1, 3, 2), P[:, None, None, :]).transpose(0, 1, 3, 2)
-        z = Z3[pts]  # (m, 3, K)
-        Q = np.einsum("mjak,mlak->mjl", T, T)
-        q = np.einsum("mjak,mak->mj", T, z)
-        W[pts] = 0.0
-        W[np.ix_(pts, parts)] = simplex_least_squares(Q, q)
+        w = _group_weights(ops, points, U, labels, supports.kernel, parts, pts, A, S, n_fields)
+        if w is not None:
+            W[pts] = 0.0
+            W[np.ix_(pts, parts)] = w
     if blend > 0:
         h = float(np.linalg.norm(ops.d, axis=1).mean())
         diag = float(np.linalg.norm(np.ptp(points, axis=0)))
@@ -192,3 +170,34 @@ def association_weights(
         W = smooth_weights(W, graph, steps=steps, alpha=0.5)
     log.debug("weights: %d groups, %d points shared", len(multi), int(np.isin(inverse, multi).sum()))
     return W
+
+
+def _group_weights(ops, points, U, labels, kernel, parts, pts, A, S, n_fields):
+    """Eq. 15 at the points `pts` of one group of parts `parts`: the group's locally optimized
+    fields, each part's kernel motion under them, the simplex least squares; ``(len(pts),
+    len(parts))``, or None when the group has no non-rigid field."""
+    n = len(labels)
+    region = np.isin(labels, parts)
+    lf = local_fields(ops, U, region, A[parts].sum(0), S[parts].sum(0), n_fields=n_fields, with_articulation=False)
+    if len(lf.kappa) == 0:
+        return None
+    K = lf.fields.shape[1]
+    Z3 = lf.fields.reshape(n, 3, K)
+    idx = np.flatnonzero(region)
+    data = fit_data(points[idx], Z3[idx].reshape(-1, K), np.ones(K))
+    # each part's kernel (all of the part if its kernel is empty)
+    kl = np.full(len(idx), -1, np.int64)
+    for k, j in enumerate(parts):
+        kern = (labels[idx] == j) & (kernel[idx] == j)
+        if not kern.any():
+            kern = labels[idx] == j
+        kl[kern] = k
+    X = fit_parts(data, kl, len(parts))  # (g, 6, K): cbar, c per field
+    # displacement of the group's points under each kernel motion: t = cbar + c x p
+    P = data.P[np.searchsorted(idx, pts)]  # the fit's own coordinates (a point's group holds its part)
+    cbar, c = X[:, :3], X[:, 3:]  # (g, 3, K)
+    T = cbar[None] + np.cross(c[None].transpose(0, 1, 3, 2), P[:, None, None, :]).transpose(0, 1, 3, 2)
+    z = Z3[pts]  # (m, 3, K)
+    Q = np.einsum("mjak,mlak->mjl", T, T)
+    q = np.einsum("mjak,mak->mj", T, z)
+    return simplex_least_squares(Q, q)

@@ -403,9 +403,8 @@ def cluster(
     iterations : int, default=8   Lloyd iterations per count
     allowed : (N,) bool or None   cluster only these points (the others get label -1)
     seed_rule : {"deepest", "rigid"}, default="deepest"
-        Where a new seed goes among the points with an above-average error: ``"rigid"``, the paper's, at the
-        smallest ``E_i(U)``; ``"deepest"`` at the point farthest along the graph from every below-average one,
-        ties broken by ``E_i(U)`` (lowest at free ends: the paper's rule sends seeds to the tips).
+        Where a new seed goes among the points of above-average error: ``"rigid"`` (the paper's) at the
+        smallest ``E_i(U)`` (the tips); ``"deepest"`` farthest along the graph from the below-average ones.
     coarse : int or None, default=4000
         With more points than 1.5 x this, the sweep (and the error curve) runs on a well-spread subsample
         of this size and only the chosen count is relaxed on every point; ``None``: at full resolution.
@@ -415,9 +414,8 @@ def cluster(
     counted : (N,) bool or None
         The points whose errors make the curve and decide, in the backward pass, which merge is kept
         (default: every allowed point); the clustering still covers every point.
-    restarts : bool, default=True
-        At every count also relax the parts grown from the greedy seeds' own motions and keep the better
-        (Lloyd stops in local minima); ``False`` halves the cost.
+    restarts : bool, default=True   at every count also relax the parts grown from the greedy seeds' motions
+        and keep the better (Lloyd stops in local minima); ``False`` halves the cost.
     min_knee : float or None, default=0.1
         With the automatic count, a curve whose best knee scores less keeps its first count, one part
         per piece (:func:`choose_count`); None always takes the best knee.
