@@ -1,36 +1,15 @@
 """Part boundaries moved onto concave creases (not in the paper).
 
-Modal analysis says *which* parts move rigidly, but the band where a joint
-bends is wide: a limb's field bends over the whole of its root, and Sec. 6.2
-puts the cut wherever the two parts' rigid fits cross inside that band,
-often a little out along the limb. People, and the benchmarks that record
-their segmentations, cut at the concave crease where the limb meets the body
-(the minima rule). So, for every pair of adjacent parts, the points within a
-band around their boundary are re-cut by a minimum cut of the mesh graph
-whose edge capacities are small across concave edges and short edges (Katz
-and Tal's fuzzy-region cut, 2003); the points outside the band keep their
-parts. The band is a fraction of the smaller part's extent, so a cut moves
-along a joint's bending zone but never through a part.
-
-The normals are those of the surface after Taubin smoothing
-(:func:`crease_normals`): under noise of 1% of the diagonal along the
-normals the raw normals drowned the creases and the cuts wandered (PSB 201
-drifted 0.096 from its clean result with the hierarchy; smoothed, 0.078),
-and the clean models gain a little too.
-
-On by default (``decompose(creases=False)``, ``--no-creases`` turn it
-off): on PSB it takes the mean 1 - Rand index from 0.143 to 0.096 with the
-hierarchy (0.160 to 0.120 without), the models as clouds of their vertices
-from 0.165 to 0.132, and every robustness target stays met
-(``benchmarks/robustness.py``). A cloud's Sec. 6 boundaries lie farther
-from the crease, and its band is wider (0.3 against 0.25,
-:func:`modalparts.pipeline._crease_cut`): with a mesh's band, PSB 201
-sampled as a cloud scored 0.158 (0.154 without creases, its mesh 0.063);
-with 0.3 it scores 0.058. Where a part's boundary is no joint (too few parts), its band
-can hold two creases (a thigh's knee and hip) and the choice between them
-is fragile. And the cut goes to the crease, not to a limb's narrowest
-ring: a test's limb star, whose labels cut at the necks just outside the
-body, agrees 0.90 with its labels with creases and 0.99 without.
+Modal analysis says *which* parts move rigidly, but a joint bends over a wide band and Sec. 6.2 puts
+the cut wherever the two parts' rigid fits cross inside it. People cut at the concave crease where a
+limb meets the body (the minima rule). So for every pair of adjacent parts the points within a band
+around their boundary are re-cut by a minimum cut of the graph whose edges are cheap across concave
+creases (Katz and Tal's fuzzy-region cut, 2003); the points outside the band keep their parts, and
+the band is a fraction of the smaller part's extent, so a cut moves along a joint's bending zone but
+never through a part. The normals are those of the surface after Taubin smoothing
+(:func:`crease_normals`), so that noise does not drown the creases. docs/DESIGN.md, "Boundaries on
+concave creases", has the reasons and the figures; docs/EXPERIMENTS.md the scans of the band, the tie
+and the smoothing.
 """
 
 from __future__ import annotations
@@ -173,13 +152,8 @@ def crease_normals(points: np.ndarray, edges: np.ndarray, faces: np.ndarray | No
     the faces carry no orientation (the dual triangles of a subsample), each
     face is turned to agree with its corners' `reference` normals. A cloud
     takes :func:`cloud_normals` of the smoothed points (the pipeline smooths
-    no cloud: see :func:`modalparts.pipeline._crease_cut`).
-
-    Why smoothed: under noise of 1% of the diagonal along the normals the
-    raw normals' angles drown the creases and the cuts wandered (PSB 201
-    against its clean result 0.096 with the hierarchy); after 150 rounds,
-    0.065, and the clean PSB models score 0.0956 instead of 0.099 (5 rounds
-    0.0968, 50 rounds 0.0975; ``docs/EXPERIMENTS.md``).
+    no cloud: see :func:`modalparts.pipeline._crease_cut`). Smoothed, because raw
+    normals under noise drown the creases (docs/EXPERIMENTS.md, "Smoothing against noise").
     """
     x = taubin_smooth(points, edges, iterations)
     if faces is None:
@@ -211,15 +185,7 @@ def snap_to_creases(points: np.ndarray, labels: np.ndarray, edges: np.ndarray, n
     the old boundary over ``r``) so that equal cuts (a tube of constant
     radius) keep the old place rather than the band's edge.
 
-    Measured on the 9 PSB models (``benchmarks/psb.py`` with the hierarchy,
-    before the normals were smoothed, mean 1 - RI; docs/EXPERIMENTS.md):
-    `band` 0.25 gives 0.099
-    against 0.130, 0.108, 0.102, 0.106 and 0.112 with 0.15, 0.2, 0.3, 0.35
-    and 0.5; `convex` 0.05-0.3 made no difference; a `tie` of 0.25, 0.5 and 1
-    gave 0.103, 0.110 and 0.115 (the creases people cut at are often far
-    from where Sec. 6 put the boundary); smoothing the normals themselves
-    over 1-4% of the diagonal first gave 0.101-0.140 (smoothing the surface,
-    :func:`crease_normals`, gives 0.096).
+    The defaults were chosen on psb-dev (docs/EXPERIMENTS.md, "Notes moved from creases.py").
     """
     labels = np.asarray(labels, np.int64).copy()
     edges = np.asarray(edges, np.int64).reshape(-1, 2)
