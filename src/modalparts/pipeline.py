@@ -306,9 +306,8 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
     rigidity = weighted_rigidity(E[:, :nc], a[:nc])
     data = fit_data(prep.points, modes.vectors[:, :nc], a[:nc])
     lengths = _lengths(prep.points, W)
-    # the merge's over-segmentation needs no Lloyd restarts (docs/DESIGN.md, "No restarts for the merge's start")
     cl = cluster(data, rigidity, W, lengths, n_parts=_initial_count(modes, params), max_parts=params["max_parts"],
-                 counted=_counted(prep, W), restarts=params["count"] != "support")
+                 counted=_counted(prep, W))
     timings["clustering"] = time.perf_counter() - t
     log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
     stage = _Stage(shape, prep, W, ops, modes, a, nc, data, lengths, timings)
