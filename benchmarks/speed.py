@@ -11,10 +11,10 @@ Cases (issue 18 targets in brackets):
 Each run is ``modalparts decompose INPUT -o OUT`` in a fresh process (every output written, the preview
 included), with ``--backend splu``, the factorization of the default install (``pip install .`` has no
 CHOLMOD), unless the extra options name a backend (``-- --backend auto`` for this machine's fastest); the
-backend used is a column. Wall-clock from start to exit, peak memory the child's max RSS [<= 2 GB]. The stage timings are
-read from ``summary.json``; "outside" is the wall-clock the stages do not account for (start-up, loading,
-writing). CGAL (``sdf_seg_boostgc MESH 5 OUT.seg``, one thread) runs on the same meshes when ``--cgal``
-points at a built binary (``../shared/peers/cgal_sdf/build.sh``).
+backend used is a column. Wall-clock from start to exit, peak memory the child's max RSS [<= 2 GB]. The
+stage timings are read from ``summary.json``; "outside" is the wall-clock the stages do not account for
+(start-up, loading, writing). CGAL (``sdf_seg_boostgc MESH 5 OUT.seg``, one thread) runs on the same meshes
+when ``--cgal`` points at a built binary (``../shared/peers/cgal_sdf/build.sh``).
 """
 
 from __future__ import annotations
@@ -116,9 +116,9 @@ def main(argv=None) -> int:
             if cp.returncode == 0:
                 cgal, ratio = f"{cw:.1f}", f"{wall / cw:.2f}"
         backend = s.get("parameters", {}).get("backend", "?")
-        lines.append(f"| {case} | {s['n_points']} | {s['n_analysis_points']} | {backend} | {wall:.1f} | {TARGETS[case]:g} | "
-                     f"{peak:.0f} | {t.get('hessian', 0) + t.get('modes', 0):.1f} | {t.get('clustering', 0):.1f} | "
-                     f"{later:.1f} | "
+        lines.append(f"| {case} | {s['n_points']} | {s['n_analysis_points']} | {backend} | {wall:.1f} | "
+                     f"{TARGETS[case]:g} | {peak:.0f} | {t.get('hessian', 0) + t.get('modes', 0):.1f} | "
+                     f"{t.get('clustering', 0):.1f} | {later:.1f} | "
                      f"{t.get('rig', 0):.1f} | {wall - t['total']:.1f} | {cgal} | {ratio} |")
         sys.stderr.write(lines[-1] + "\n")
     sys.stdout.write("\n".join(lines) + "\n")

@@ -18,6 +18,9 @@ from pathlib import Path
 
 from . import __version__
 from .arguments import Parser, add_decompose_options, positive_int
+from .batch import add_parser as add_batch_parser
+from .batch import expand_inputs, folder_names
+from .batch import run as run_batch
 from .errors import InputError, ModalPartsError
 from .evaluation import evaluate
 from .outputs import staged, write_outputs, write_rig_files
@@ -56,8 +59,6 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="decompose the built-in example (a cow) into ./modalparts-demo/")
     add_decompose_options(d)
     evaluate.add_parser(sub)
-    from .batch import add_parser as add_batch_parser  # batch uses this module's options
-
     add_batch_parser(sub)
     return parser
 
@@ -331,8 +332,6 @@ def _inputs(names: list[str], output: str | None) -> list[tuple[Path, Path]]:
     gives its files of a known suffix, sorted; :func:`~modalparts.batch.folder_names`: the stem,
     ``stem-2`` ... for a stem seen before): in OUTDIR, or without -o ``<name>_parts`` beside each
     input, the names apart among the inputs of one folder."""
-    from .batch import expand_inputs, folder_names
-
     paths = expand_inputs(names, exclude=output)
     if not paths:
         raise InputError(f"no mesh or point cloud files in {', '.join(names)}")
@@ -401,8 +400,6 @@ def main(argv=None) -> int:
         if args.command == "evaluate":
             return evaluate.run(args)
         if args.command == "batch":
-            from .batch import run as run_batch
-
             return run_batch(args)
         if args.command == "demo":
             src = resources.files("modalparts") / "data" / "cow.off"
