@@ -9,7 +9,8 @@ skinned with the rig's weights (:func:`~modalparts.rigging.skinning.pose_vertice
 vertex to the artist's posed vertex, as a share of the rest mesh's bounding-box diagonal (mean and max per pose).
 The artist's rig (its weights, its bones) is measured the same way, beside ours. Two fits, the same for both rigs:
 
-- ``Kabsch``: per-part rigid least squares (:func:`benchmarks.rigs.pose_errors`; our parts, the artist's argmax);
+- ``Kabsch``: per-bone rigid least squares (:func:`benchmarks.rigs.pose_errors`; each vertex with the bone of its
+  largest weight, ours as the artist's);
 - ``LBS fit``: :func:`modalparts.rigging.skinning.fit_skinned_transforms`, the rigid bone transforms (rotation and
   translation: what glTF node TRS plays) minimizing the skinned pose's own error, started from the Kabsch fit;
   ``affine`` (its ``rigid=False``: shear and scale allowed, not playable by glTF's TRS) shown in the summary.
@@ -136,7 +137,7 @@ def bend(shape, W_art, J_art, bones, dec, diag):
     dist = np.where(has_parent, np.linalg.norm(pos - head, axis=1), np.inf)
     j = int(np.argmin(dist))
     Wo = np.asarray(dec.skin_weights, np.float64)
-    A_ours = bone_transforms(sk, [(sk["joints"][j]["part"], axis, BEND_DEGREES)])
+    A_ours = bone_transforms(sk, [(j, axis, BEND_DEGREES)])
     A_art = artist_bend(J_art, bones, b, axis, BEND_DEGREES)
     moved_ours = ~np.all(np.isclose(A_ours, np.eye(4)), axis=(1, 2))
     moved_art = ~np.all(np.isclose(A_art, np.eye(4)), axis=(1, 2))
@@ -160,14 +161,11 @@ def evaluate(name, shape, W_art, J_art, bones, poses, n_parts):
     t = time.perf_counter()
     dec = mp.decompose(shape, rng=0, n_parts=n_parts)
     wall = time.perf_counter() - t
-    sk = dec.skeleton.as_dict()
     Wo = np.asarray(dec.skin_weights, np.float64)
-    parts = np.array([j["part"] for j in sk["joints"]])
-    joint_of_part = np.full(dec.n_parts, -1)
-    joint_of_part[parts] = np.arange(len(parts))
-    if (joint_of_part < 0).any():
-        raise SystemExit(f"{name}: parts {np.flatnonzero(joint_of_part < 0).tolist()} have no joint")
-    lab = joint_of_part[dec.labels]  # our parts as joint indices: the Kabsch fit per part, column j = joint j
+    parts = dec.skeleton.part_of
+    if set(parts.tolist()) != set(range(dec.n_parts)):
+        raise SystemExit(f"{name}: parts {sorted(set(range(dec.n_parts)) - set(parts.tolist()))} have no joint")
+    lab = np.argmax(Wo, axis=1)  # each vertex's strongest joint, as the artist's: the Kabsch fit per joint
     art_lab, B = np.argmax(W_art, axis=1), W_art.shape[1]
     rows = []
     t = time.perf_counter()

@@ -139,11 +139,13 @@ def test_refine_and_rig_in_a_file_of_two_pieces(tmp_path):
     assert set(np.unique(labels[before == part])) == {part, n}
     w = np.load(out / "weights.npy")
     sk = json.loads((out / "skeleton.json").read_text())
-    assert w.shape == (len(labels), n + 1) and np.allclose(w.sum(axis=1), 1.0, atol=1e-5)
-    assert not w[: len(p1), n].any()  # the new joint weighs only its own piece
+    part = np.array([j["part"] for j in sk["joints"]])  # a joint per part, more where a part holds a limb root
+    assert w.shape == (len(labels), len(part)) and set(part.tolist()) == set(range(n + 1))
+    assert np.allclose(w.sum(axis=1), 1.0, atol=1e-5)
+    assert not w[: len(p1)][:, part == n].any()  # the new part's joints weigh only its own piece
     roots = [k for k, j in enumerate(sk["joints"]) if j["parent"] is None]
-    assert len(sk["joints"]) == n + 1 and sorted(sk["roots"]) == roots and sk["root"] == sk["roots"][0]
-    assert sorted(r in set(labels[: len(p1)]) for r in roots) == [False, True]  # a root per piece
+    assert sorted(sk["roots"]) == roots and sk["root"] == sk["roots"][0]
+    assert sorted(part[r] in set(labels[: len(p1)]) for r in roots) == [False, True]  # a root per piece
 
 
 def test_creases_on_decompose_and_on_refine(tmp_path):

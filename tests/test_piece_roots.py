@@ -51,16 +51,17 @@ def test_one_root_per_piece_and_no_bone_between(rigged):
     _, dec, part_piece = rigged
     sk = dec.skeleton
     roots = np.flatnonzero(sk.parents < 0)
-    assert sorted(part_piece[roots]) == [0, 1] and sk.root == sk.roots[0] and set(sk.roots) == set(roots)
-    assert part_piece[sk.root] == 0  # the main root: the larger piece's
+    assert sorted(part_piece[sk.part_of[roots]]) == [0, 1] and sk.root == sk.roots[0] and set(sk.roots) == set(roots)
+    assert part_piece[sk.part_of[sk.root]] == 0  # the main root: the larger piece's
     kids = np.flatnonzero(sk.parents >= 0)
-    assert (part_piece[kids] == part_piece[sk.parents[kids]]).all()
-    assert (part_piece[sk.edges[:, 0]] == part_piece[sk.edges[:, 1]]).all() and np.isfinite(sk.edge_weights).all()
-    assert len(sk.edges) == dec.n_parts - 2  # a spanning tree per piece
+    assert (part_piece[sk.part_of[kids]] == part_piece[sk.part_of[sk.parents[kids]]]).all()
+    ends = part_piece[sk.part_of[sk.edges]]
+    assert (ends[:, 0] == ends[:, 1]).all() and np.isfinite(sk.edge_weights).all()
+    assert len(sk.edges) == len(sk.parents) - 2  # a spanning tree per piece
     tree = joint_tree(sk.as_dict())
     assert tree.roots == sk.roots and tree.root == sk.root
     pos = {int(j): k for k, j in enumerate(tree.order)}
-    assert sorted(pos) == list(range(dec.n_parts)) and all(pos[int(sk.parents[j])] < pos[int(j)] for j in kids)
+    assert sorted(pos) == list(range(len(sk.parents))) and all(pos[int(sk.parents[j])] < pos[int(j)] for j in kids)
     js = json.loads(json.dumps(sk.as_dict()))
     assert js["roots"] == list(sk.roots) and [j["parent"] for j in js["joints"]].count(None) == 2
     assert summary(dec)["skeleton"]["roots"] == list(sk.roots)
@@ -72,12 +73,13 @@ def test_bones_run_from_the_joint_out_to_the_tip(rigged):
     for j in np.flatnonzero(sk.parents >= 0):
         p = sk.parents[j]
         # the head is where part j meets its parent: close to both (inside the tube of radius 0.25)
-        for part in (j, p):
+        for part in (sk.part_of[j], sk.part_of[p]):
             assert np.linalg.norm(x[lab == part] - sk.heads[j], axis=1).min() < 0.3, (j, part)
         bone = sk.tails[j] - sk.heads[j]
         assert bone @ (sk.heads[j] - sk.nodes[p]) > 0, j  # away from the parent
         if not (sk.parents == j).any():  # a leaf: towards its tip, the far end of its part
-            far = x[lab == j][np.argmax(np.linalg.norm(x[lab == j] - sk.heads[j], axis=1))]
+            mine = x[lab == sk.part_of[j]]
+            far = mine[np.argmax(np.linalg.norm(mine - sk.heads[j], axis=1))]
             reach = np.linalg.norm(far - sk.heads[j])
             length = np.linalg.norm(bone)
             assert length > 0.6 * reach and bone @ (far - sk.heads[j]) > 0.9 * length * reach
@@ -90,7 +92,7 @@ def test_posing_one_piece_leaves_the_other(rigged):
     w = dec.skin_weights.astype(np.float64)
     posed = pose_vertices(shape.points, w, bone_transforms(sk.as_dict(), [(j, np.array([0.0, 0.0, 1.0]), 40.0)]))
     moved = np.linalg.norm(posed - shape.points, axis=1)
-    mine = part_piece[dec.labels] == part_piece[j]
+    mine = part_piece[dec.labels] == part_piece[sk.part_of[j]]
     assert moved[~mine].max() < 1e-9 and moved[mine].max() > 0.1
 
 
@@ -107,7 +109,7 @@ def test_draw_bones_draws_no_line_between_pieces(rigged):
 
     ax = Axes()
     draw_bones(ax, joint_tree(dec.skeleton.as_dict()), None, np.eye(3))
-    assert len(ax.lines) >= dec.n_parts - 2
+    assert len(ax.lines) >= len(dec.skeleton.parents) - 2
     assert all(((v < GAP / 2) == (v[0] < GAP / 2)).all() for v in ax.lines)  # y of both ends on one side
 
 
@@ -130,7 +132,8 @@ def test_glb_hangs_the_pieces_from_an_armature_node(files):
     import pygltflib
 
     out, dec, _ = files
-    sk, J = dec.skeleton, dec.n_parts
+    sk = dec.skeleton
+    J = len(sk.parents)  # a joint per part, and one per limb root a part holds
     g = pygltflib.GLTF2().load(str(out / "rig.glb"))
     skin = g.skins[0]
     arm = skin.skeleton
@@ -171,7 +174,8 @@ def test_glb_passes_khronos_validator_and_three_js(files):
     r = subprocess.run([node, str(CI / "three_load.mjs"), str(out / "rig.glb")], capture_output=True, text=True,
                        timeout=120)
     info = json.loads(r.stdout)
-    assert (info["skinnedMeshes"], info["bones"], info["skinBones"]) == (1, dec.n_parts, dec.n_parts)
+    J = len(dec.skeleton.parents)
+    assert (info["skinnedMeshes"], info["bones"], info["skinBones"]) == (1, J, J)
     r = subprocess.run([node, str(CI / "three_load.mjs"), str(out / "skeleton.bvh")], capture_output=True,
                        text=True, timeout=120)
     info = json.loads(r.stdout)
@@ -183,7 +187,8 @@ def test_glb_passes_khronos_validator_and_three_js(files):
 
 def test_bvh_carries_every_piece_under_one_origin_root(files):
     out, dec, _ = files
-    sk, J = dec.skeleton, dec.n_parts
+    sk = dec.skeleton
+    J = len(sk.parents)
     tree = joint_tree(sk.as_dict())
     for text in ((out / "skeleton.bvh").read_text(), bvh_text(sk.as_dict(), root="origin")):
         assert text.count("ROOT") == 1
@@ -202,7 +207,8 @@ def test_bvh_carries_every_piece_under_one_origin_root(files):
 
 def test_rignet_reaches_every_joint_from_its_root(files):
     out, dec, _ = files
-    sk, J = dec.skeleton, dec.n_parts
+    sk = dec.skeleton
+    J = len(sk.parents)
     tree = joint_tree(sk.as_dict())
     pos, root, hier, skin = _parse_rignet(out / "rig.txt")
     assert root == "origin" and list(pos)[:J] == tree.names and len(pos) == J + 1

@@ -127,14 +127,16 @@ def test_disconnected_pieces_get_their_own_parts():
     assert first and not first & set(np.unique(auto.labels[len(p1) :]))
     assert len(auto.pieces) == 2 and auto.n_parts == sum(d.n_parts for d in auto.pieces)
     alone_shapes = (Shape(p1, f1), Shape(p2 + [0.0, 6.0, 0.0], f2))
+    sk = auto.skeleton
     for piece, one in zip((slice(0, len(p1)), slice(len(p1), None)), alone_shapes, strict=True):
         alone = decompose(one)
         ids = np.unique(auto.labels[piece])
+        joints = np.flatnonzero(np.isin(sk.part_of, ids))  # the piece's joints, in its own order
         assert np.array_equal(np.searchsorted(ids, auto.labels[piece]), alone.labels)
-        assert np.array_equal(auto.skin_weights[piece][:, ids], alone.skin_weights)
-        assert np.allclose(auto.skeleton.heads[ids], alone.skeleton.heads)
-    sk = auto.skeleton
-    second_root = auto.pieces[0].n_parts + auto.pieces[1].skeleton.root
+        assert np.array_equal(auto.skin_weights[piece][:, joints], alone.skin_weights)
+        assert np.allclose(sk.heads[joints], alone.skeleton.heads)
+        assert np.array_equal(sk.part_of[joints], ids[alone.skeleton.part_of])
+    second_root = len(auto.pieces[0].skeleton.parents) + auto.pieces[1].skeleton.root
     assert sk.roots == (auto.pieces[0].skeleton.root, second_root)  # each piece its own root, no bone between
 
 

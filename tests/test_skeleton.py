@@ -55,7 +55,9 @@ def test_star_skeleton_roots_at_the_body():
     sk = dec.skeleton
     body = np.bincount(dec.labels[lab == 0], minlength=5).argmax()
     assert sk.root == body
-    assert (sk.parents[np.arange(5) != body] == body).all()
+    limbs = np.arange(5) != body  # each limb hangs from the body, or from its root in the body
+    assert (sk.part_of[sk.parents[:5][limbs]] == body).all()
+    assert (sk.part_of[5:] == body).all() and (sk.parents[5:] == body).all()
 
 
 def test_two_pieces_have_a_root_each():

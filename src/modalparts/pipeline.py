@@ -7,6 +7,7 @@ boundary optimization (Sec. 6) by the span of all ``n_modes`` (docs/DESIGN.md,
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ from .analysis.neighborhood import KINDS, neighborhood
 from .analysis.rigid_fit import fit_data, fit_parts, local_errors
 from .errors import InputError, check_int
 from .result import Decomposition
+from .rigging.roots import limb_roots, through_roots
 from .rigging.skeleton import Skeleton, skeleton
 from .rigging.weights import association_weights
 from .segmentation.boundary import Supports, kernels_and_supports, optimize_boundaries
@@ -143,25 +145,37 @@ def _labelled(points: np.ndarray, labels: np.ndarray) -> np.ndarray:
 
 def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels: np.ndarray, *,
         n_fields: int = 20, ops=None, timings: dict | None = None,
-        forms: tuple[np.ndarray, np.ndarray] | None = None, data=None) -> tuple[np.ndarray, Skeleton]:
+        forms: tuple[np.ndarray, np.ndarray] | None = None, data=None,
+        thickness: np.ndarray | None = None) -> tuple[np.ndarray, Skeleton]:
     """Association weights (Sec. 7.1) and skeleton (Sec. 7.2) of a decomposition's analysis points.
 
-    Kernels and supports are those of the final parts, from the errors of the
+    With the local `thickness` ``(n,)``, a part gets one more bone for each limb that leaves
+    it through a neck (:func:`modalparts.rigging.roots.limb_roots`: a thigh between the body
+    and the lower leg); the skeleton's ``parts`` say which part each joint lies in.
+    Kernels and supports are those of the bone regions, from the errors of the
     `n_fields` lowest modes (the ones that drive the clustering). Seconds of
     each stage go to `timings` (keys ``weights``, ``skeleton``) when given;
     `forms` are the parts' reduced matrices and `data` the :func:`fit_data` of
     the `n_fields` lowest modes, if already known.
-    Returns ``(weights (n, J), Skeleton)``.
+    Returns ``(weights (n, J), Skeleton)``, a column per joint.
     """
     t = time.perf_counter()
     ops = arap_operators(points, W) if ops is None else ops
+    part_of, bones = None, W
+    if thickness is not None and labels.max() >= 0:
+        regions, part_of, limb_of = limb_roots(labels, W, thickness, min_size=_min_part_size(len(points)))
+        if forms is not None:
+            forms = update_forms(ops, U, *forms, labels, regions)
+        labels, bones = regions, through_roots(W, regions, part_of, limb_of)
     J = int(labels.max()) + 1
     nc = min(n_fields, U.shape[1])
     data = fit_data(points, U[:, :nc], a[:nc]) if data is None else data
     sup = kernels_and_supports(local_errors(data, fit_parts(data, labels, J)), labels, W)
     weights = association_weights(ops, points, U, labels, sup, W, n_fields=nc, forms=forms)
     t1 = time.perf_counter()
-    skel = skeleton(points, labels, weights, sup.kernel, W)
+    skel = skeleton(points, labels, weights, sup.kernel, bones)
+    if part_of is not None and len(part_of) > int(part_of.max()) + 1:
+        skel = dataclasses.replace(skel, parts=part_of)
     if timings is not None:
         timings["weights"] = t1 - t
         timings["skeleton"] = time.perf_counter() - t1
@@ -368,7 +382,7 @@ def _rig_stage(st: _Stage, point_labels: np.ndarray, forms, forms_labels) -> tup
     if forms is not None:  # only the points whose part changed since are recomputed
         forms = update_forms(st.ops, st.modes.vectors, *forms, forms_labels, point_labels)
     pw, skel = rig(st.prep.points, st.W, st.modes.vectors, st.a, point_labels, n_fields=st.nc, ops=st.ops,
-                   timings=st.timings, forms=forms, data=st.data)
+                   timings=st.timings, forms=forms, data=st.data, thickness=st.crease_cut()["thickness"])
     skin = _skin(pw, st.prep.points, st.prep.vertex_map, st.shape.points, st.prep.subsampled)
     st.timings["rig"] = time.perf_counter() - t
     log.info("rig: weights and %d-joint skeleton in %.2f s", len(skel.parents), st.timings["rig"])
@@ -446,12 +460,15 @@ def _stitch(shape, groups: list, subs: list, t_start: float) -> Decomposition:
     point_labels = np.concatenate([d.point_labels + o for d, o in zip(subs, jo, strict=False)])
     labels = point_labels[vertex_map]
     J = int(jo[-1])
-    skin = None
+    skin, skel = None, None
     if all(d.skin_weights is not None for d in subs):
-        skin = np.zeros((len(shape.points), J), np.float32)
-        for g, d, o in zip(groups, subs, jo, strict=False):
-            skin[g, o:o + d.n_parts] = d.skin_weights
-        skin[np.flatnonzero(missing), labels[missing]] = 1.0
+        ko = _offsets([d.skin_weights.shape[1] for d in subs])  # the pieces' joints, side by side
+        skin = np.zeros((len(shape.points), int(ko[-1])), np.float32)
+        for g, d, o in zip(groups, subs, ko, strict=False):
+            skin[g, o:o + d.skin_weights.shape[1]] = d.skin_weights
+        skel = _stitch_skeletons([d.skeleton for d in subs], [np.arange(a, b) for a, b in pairwise(ko)], jo)
+        first = np.unique(skel.part_of, return_index=True)[1]  # each part's first joint
+        skin[np.flatnonzero(missing), first[labels[missing]]] = 1.0
     timings = {}
     for d in subs:
         for key, v in d.timings.items():
@@ -462,7 +479,7 @@ def _stitch(shape, groups: list, subs: list, t_start: float) -> Decomposition:
         shape=shape, labels=labels, face_labels=face_labels_from_vertices(shape.faces, labels), n_parts=J,
         prepared=prep, point_labels=point_labels, weights=sp.block_diag([d.weights for d in subs], format="csr"),
         boundary=_stitch_boundary(subs, jo), hierarchy=_stitch_trees(subs, jo), skin_weights=skin,
-        skeleton=_stitch_skeletons([d.skeleton for d in subs], [np.arange(a, b) for a, b in pairwise(jo)], J),
+        skeleton=skel,
         modes=main.modes, articulation=main.articulation, rigidity=np.concatenate([d.rigidity for d in subs]),
         clustering=_stitch_clusterings([d.clustering for d in subs], po),
         parameters={**main.parameters, "pieces": len(subs)},
@@ -512,20 +529,22 @@ def _stitch_trees(subs: list, jo: np.ndarray) -> list | None:
     return out
 
 
-def _stitch_skeletons(skels: list, ids: list, J: int) -> Skeleton | None:
-    """The pieces' skeletons as one forest of `J` joints, piece k's joint j
-    numbered ``ids[k][j]``: each piece keeps its own root and bones (no bone
-    across the empty space between pieces); the first piece's root is the main one."""
+def _stitch_skeletons(skels: list, ids: list, jo: np.ndarray) -> Skeleton | None:
+    """The pieces' skeletons as one forest, piece k's joint j numbered ``ids[k][j]`` and its
+    parts offset by ``jo[k]``: each piece keeps its own root and bones (no bone across the
+    empty space between pieces); the first piece's root is the main one."""
     if any(s is None for s in skels):
         return None
-    parents = np.full(J, -1, np.int64)
+    J = int(sum(len(m) for m in ids))
+    parents, parts = np.full(J, -1, np.int64), np.zeros(J, np.int64)
     heads, tails, nodes = (np.zeros((J, 3)) for _ in range(3))
-    for s, m in zip(skels, ids, strict=True):
+    for s, m, o in zip(skels, ids, jo, strict=False):
         parents[m] = np.where(s.parents >= 0, m[np.maximum(s.parents, 0)], -1)
-        heads[m], tails[m], nodes[m] = s.heads, s.tails, s.nodes
+        heads[m], tails[m], nodes[m], parts[m] = s.heads, s.tails, s.nodes, s.part_of + o
     edges = np.concatenate([m[s.edges] for s, m in zip(skels, ids, strict=True)]).astype(np.int64).reshape(-1, 2)
     return Skeleton(parents, int(ids[0][skels[0].root]), heads, tails, nodes, edges,
-                    np.concatenate([s.edge_weights for s in skels]).astype(np.float64))
+                    np.concatenate([s.edge_weights for s in skels]).astype(np.float64),
+                    None if np.array_equal(parts, np.arange(J)) else parts)
 
 
 @dataclass(frozen=True)
@@ -542,10 +561,15 @@ class _Stage:
     data: object
     lengths: sp.csr_matrix
     timings: dict
+    cache: dict = dataclasses.field(default_factory=dict)
 
     def crease_cut(self) -> dict:
-        p = self.prep
-        return _crease_cut(self.shape.points, self.shape.faces, p.points, p.faces, p.vertex_map, self.W, p.subsampled)
+        """:func:`_crease_cut` of the analysis points, computed once."""
+        if "cut" not in self.cache:
+            p = self.prep
+            self.cache["cut"] = _crease_cut(self.shape.points, self.shape.faces, p.points, p.faces, p.vertex_map,
+                                            self.W, p.subsampled)
+        return self.cache["cut"]
 
     def small_merged(self, labels: np.ndarray) -> np.ndarray:
         return merge_small_parts(labels, self.W, _min_part_size(len(self.prep.points)))
@@ -709,18 +733,25 @@ def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max
 
 
 def rig_saved(state: dict, point_labels: np.ndarray) -> tuple[np.ndarray, Skeleton]:
-    """Weights per input vertex (float32) and skeleton for new labels of a saved
-    decomposition, each piece of the file rigged with its own modes."""
-    J = int(point_labels.max()) + 1
-    skin = np.zeros((len(state["input_points"]), J), np.float32)
-    skels, ids = [], []
+    """Weights per input vertex (float32, a column per joint) and skeleton for new labels of a
+    saved decomposition, each piece of the file rigged with its own modes."""
+    skins, skels, parts, held_rows = [], [], [], []
     for k in range(len(state["piece_points"]) - 1):
         st, held = _piece_state(state, k)
         lo = int(state["piece_points"][k])
         glob, local = np.unique(point_labels[lo:lo + len(st["points"])], return_inverse=True)
+        cut = _crease_cut(st["input_points"], st["input_faces"], st["points"], st.get("faces"), st["vertex_map"],
+                          st["W"], bool(st["subsampled"]))
         pw, skel = rig(st["points"], st["W"], st["vectors"], st["articulation"], local,
-                       n_fields=st["cluster_modes"])
-        skin[np.ix_(held, glob)] = _skin(pw, st["points"], st["vertex_map"], st["input_points"], st["subsampled"])
+                       n_fields=st["cluster_modes"], thickness=cut["thickness"])
+        skins.append(_skin(pw, st["points"], st["vertex_map"], st["input_points"], st["subsampled"]))
         skels.append(skel)
-        ids.append(glob)
-    return skin, _stitch_skeletons(skels, ids, J)
+        parts.append(glob)
+        held_rows.append(held)
+    ko = _offsets([s.shape[1] for s in skins])
+    skin = np.zeros((len(state["input_points"]), int(ko[-1])), np.float32)
+    for held, sk, o in zip(held_rows, skins, ko, strict=False):
+        skin[held, o:o + sk.shape[1]] = sk
+    skel = _stitch_skeletons(skels, [np.arange(a, b) for a, b in pairwise(ko)], np.zeros(len(skels), np.int64))
+    part_of = np.concatenate([g[s.part_of] for g, s in zip(parts, skels, strict=True)])
+    return skin, dataclasses.replace(skel, parts=None if np.array_equal(part_of, np.arange(len(part_of))) else part_of)

@@ -265,12 +265,17 @@ def _rig_row(fig, spec, dec, frame, big):
         pts, faces, w, lab = shape.points, shape.faces, dec.skin_weights, dec.labels
     tree = joint_tree(dec.skeleton.as_dict())
     ax = fig.add_subplot(sub[0, 0])
-    roots = ", ".join(str(r) for r in tree.roots)
+    roots = ", ".join(tree.names[r] for r in tree.roots)
     draw_shape(ax, pts, faces, 0.55 + 0.45 * colors[lab], frame,
-               title=f"skeleton (Sec. 7.2): {len(tree.parents)} bones, root part{'s' * (len(tree.roots) > 1)} {roots}")
+               title=f"skeleton (Sec. 7.2): {len(tree.parents)} bones, root{'s' * (len(tree.roots) > 1)} {roots}")
     draw_bones(ax, tree, None, frame)
     ax = fig.add_subplot(sub[0, 1])
-    draw_shape(ax, pts, faces, np.clip(w @ colors, 0, 1), frame, title="association weights (Sec. 7.1), blended")
+    # a limb root's bone takes its part's colour, darkened, so that it shows where it blends
+    part_of = dec.skeleton.part_of
+    shade = np.full((len(part_of), 1), 0.6)
+    shade[np.unique(part_of, return_index=True)[1]] = 1.0
+    joint_colors = colors[part_of] * shade
+    draw_shape(ax, pts, faces, np.clip(w @ joint_colors, 0, 1), frame, title="association weights (Sec. 7.1), blended")
     ax = fig.add_subplot(sub[0, 2])
     # a fixed range: with nearly every weight 1 the quantiles' range was empty and all dark
     largest = matplotlib.colormaps["viridis"](np.clip((w.max(axis=1) - 0.5) / 0.5, 0, 1))[:, :3]

@@ -46,9 +46,10 @@ class Decomposition:
     hierarchy : list of dict or None
         The refinement tree (Sec. 6.3): ``id, parent, depth, kappa1, size,
         part`` per node; None when it did not run.
-    skin_weights : (N, n_parts) float32 or None
+    skin_weights : (N, J) float32 or None
         Association weights per input vertex (Sec. 7.1), rows summing to 1;
-        column j is part j and joint j.
+        column j is joint j, which lies in part ``skeleton.part_of[j]`` (a part's
+        own joint, or the root of a limb it holds: docs/DESIGN.md, "Joints at limb roots").
     skeleton : Skeleton or None
         The joint hierarchy (Sec. 7.2).
     parameters : dict

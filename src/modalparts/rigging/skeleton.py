@@ -16,7 +16,8 @@ leaves the lightest heaviest branch, counting each part's points. That is the
 body of an animal or the torso of a character, where animators put the root,
 even when a head or a thigh is as large as the torso; on a chain it is the
 middle segment. Joint ``j``
-belongs to part ``j``: its head is where part ``j`` meets its parent (a root's
+belongs to bone region ``j`` (a part, or a limb's root inside a part:
+:mod:`modalparts.rigging.roots`): its head is where region ``j`` meets its parent (a root's
 head is its node), its tail is its only child's head, its node when it has
 several children, or for a leaf the centre of its tip (the cap one joint
 radius deep at its far end, :func:`_tip_centres`).
@@ -50,6 +51,8 @@ class Skeleton:
     nodes : (J, 3) float64   kernel barycentres (the paper's MST nodes)
     edges : (E, 2) int64   the minimum spanning tree (Eq. 16), parent first
     edge_weights : (E,) float64   their Eq. 16 weights
+    parts : (J,) int64 or None   the part each joint's bone lies in (:mod:`modalparts.rigging.roots`:
+        a part may hold the root of a limb as a bone of its own); None: joint j is part j's
     """
 
     parents: np.ndarray
@@ -59,6 +62,23 @@ class Skeleton:
     nodes: np.ndarray
     edges: np.ndarray
     edge_weights: np.ndarray
+    parts: np.ndarray | None = None
+
+    @property
+    def part_of(self) -> np.ndarray:
+        """The part of each joint, ``(J,)`` int64."""
+        return np.arange(len(self.parents)) if self.parts is None else np.asarray(self.parts, np.int64)
+
+    @property
+    def names(self) -> list[str]:
+        """``part_k`` for part k's first joint, ``part_k_1``, ``part_k_2`` ... for the limb roots it holds."""
+        seen: dict[int, int] = {}
+        out = []
+        for p in self.part_of.tolist():
+            n = seen.get(p, 0)
+            seen[p] = n + 1
+            out.append(f"part_{p}" if n == 0 else f"part_{p}_{n}")
+        return out
 
     @property
     def roots(self) -> tuple:
@@ -69,13 +89,14 @@ class Skeleton:
         """The ``skeleton.json`` content: joints with name, position, parent, part and tail, the main root and
         every root."""
         J = len(self.parents)
-        names = names or [f"part_{j}" for j in range(J)]
+        names = names or self.names
+        part = self.part_of
         joints = [
             {
                 "name": names[j],
                 "position": [float(v) for v in self.heads[j]],
                 "parent": None if self.parents[j] < 0 else int(self.parents[j]),
-                "part": j,
+                "part": int(part[j]),
                 "tail": [float(v) for v in self.tails[j]],
                 "node": [float(v) for v in self.nodes[j]],
             }

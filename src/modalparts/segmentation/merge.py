@@ -141,6 +141,10 @@ def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: 
         p = boundary_probability(x, weights)
         k = int(np.argmin(p))
         if n_parts is None and p[k] >= 0.5:
+            if log.isEnabledFor(logging.DEBUG):
+                left = (f"{i}-{j} ({', '.join(f'{v:.2f}' for v in x[q])}): P {p[q]:.2f}"
+                        for q, (i, j) in enumerate(pairs.tolist()))
+                log.debug("merge: stops; the pairs left: %s", "; ".join(left))
             break
         i, j = (int(v) for v in pairs[k])
         log.debug("merge: parts %d and %d (crease %.2f, thickness change %.2f, participation %.2f): P %.2f",

@@ -1,0 +1,132 @@
+"""Joints where a limb leaves a thicker part (not in the paper).
+
+A part boundary is where the shape bends, but a part may hold more than one
+place where it bends: the parts of a quadruped's body end at the knees, and
+its upper legs, which swing at the hip, stay in the body's part. A rig with one
+bone per part then cannot swing a leg from the body. So the rig gets one more
+bone in a part B for each neighbour L that leaves it through a neck: when the
+local thickness (:mod:`modalparts.segmentation.thickness`) along the boundary
+of B with L is at least `ratio` times below B's median, the points of B that
+reach that boundary through points thinner than the geometric mean of the two
+become a bone region of their own, between B's bone and L's (a thigh between
+the body and the lower leg). The parts stay as they are; only the rig has the
+extra joints (docs/DESIGN.md, "Joints at limb roots").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+__all__ = ["RATIO", "limb_roots", "through_roots"]
+
+#: how much thinner than its part a boundary must be for the part to get a limb root there
+RATIO = 1.5
+
+
+def _boundaries(labels: np.ndarray, graph: sp.coo_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every ordered pair (B, L) of adjacent parts and the points of B along the boundary:
+    ``(B (P,), L (P,), points of B (M,), their pair (M,))``, sorted by pair."""
+    a, b = labels[graph.row], labels[graph.col]
+    cross = (a != b) & (a >= 0) & (b >= 0)
+    J = int(labels.max()) + 1
+    key = a[cross] * J + b[cross]  # the point graph.row of part a faces part b
+    keys, first = np.unique(np.c_[key, graph.row[cross]], axis=0, return_index=True)
+    pair_keys, pair = np.unique(keys[:, 0], return_inverse=True)
+    return pair_keys // J, pair_keys % J, keys[:, 1], pair
+
+
+def _root_region(inside: np.ndarray, thin: np.ndarray, seeds: np.ndarray, graph: sp.csr_matrix) -> np.ndarray:
+    """The points of `inside` & `thin` connected through them to one of `seeds` ``(n,) bool``."""
+    idx = np.flatnonzero(inside & thin)
+    out = np.zeros(len(inside), bool)
+    if not len(idx):
+        return out
+    _, comp = csgraph.connected_components(graph[idx][:, idx], directed=False)
+    local = np.full(len(inside), -1)
+    local[idx] = np.arange(len(idx))
+    hit = local[seeds[thin[seeds] & inside[seeds]]]
+    out[idx[np.isin(comp, comp[hit])]] = True
+    return out
+
+
+def _nearest_boundary(inside: np.ndarray, seeds: list, graph: sp.csr_matrix) -> np.ndarray:
+    """For every point of `inside`, which of the point sets `seeds` is nearest along `graph` (in hops)
+    through `inside`: ``(n,)`` int, -1 outside or unreached."""
+    idx = np.flatnonzero(inside)
+    local = np.full(len(inside), -1)
+    local[idx] = np.arange(len(idx))
+    starts = np.concatenate([local[s] for s in seeds])
+    which = np.repeat(np.arange(len(seeds)), [len(s) for s in seeds])
+    _, _, source = csgraph.dijkstra(graph[idx][:, idx], directed=False, indices=starts, unweighted=True,
+                                    min_only=True, return_predecessors=True)
+    out = np.full(len(inside), -1)
+    reached = source >= 0
+    order = np.argsort(starts, kind="stable")
+    out[idx[reached]] = which[order[np.searchsorted(starts, source[reached], sorter=order)]]
+    return out
+
+
+def _connected(mask: np.ndarray, graph: sp.csr_matrix) -> bool:
+    idx = np.flatnonzero(mask)
+    return len(idx) == 0 or csgraph.connected_components(graph[idx][:, idx], directed=False)[0] == 1
+
+
+def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *, min_size: int,
+               ratio: float = RATIO) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rig's bone regions: the parts, and a limb root in a part wherever a neighbour leaves it through a neck.
+
+    Parameters
+    ----------
+    labels : (n,) int64   parts 0..K-1 of the analysis points
+    graph : (n, n) sparse   their neighbourhood graph
+    thickness : (n,) float64   local thickness (:func:`modalparts.segmentation.thickness.local_thickness`)
+    min_size : int   a root region of fewer points is not made
+    ratio : float   how much thinner than the part's median the boundary must be
+
+    Returns
+    -------
+    regions : (n,) int64   0..J-1: region k < K is what is left of part k, regions K.. are the roots
+    part_of : (J,) int64   the part each region lies in
+    limb_of : (J,) int64   for a root, the limb it leads to (-1 for the parts)
+    """
+    labels = np.asarray(labels, np.int64)
+    K = int(labels.max()) + 1
+    g = sp.coo_matrix(graph)
+    csr = sp.csr_matrix(graph)
+    log_t = np.log(np.asarray(thickness, np.float64))
+    order = np.argsort(labels, kind="stable")
+    start = np.searchsorted(labels[order], np.arange(K + 1))
+    median = np.array([np.median(log_t[order[start[k]:start[k + 1]]]) for k in range(K)])
+    size = np.diff(start)
+    B, L, pts, pair = _boundaries(labels, g)
+    neck = np.array([np.median(log_t[pts[pair == q]]) for q in range(len(B))])
+    regions, part_of, limb_of = labels.copy(), list(range(K)), [-1] * K
+    limbs = np.flatnonzero((median[B] - median[L] >= np.log(ratio)) & (median[B] - neck >= np.log(ratio)))
+    for b in np.unique(B[limbs]).tolist():
+        mine = limbs[B[limbs] == b]  # in the order of L
+        inside = labels == b
+        nearest = _nearest_boundary(inside, [pts[pair == q] for q in mine], csr)
+        for k, q in enumerate(mine.tolist()):
+            root = _root_region(inside & (nearest == k), log_t < 0.5 * (median[b] + neck[q]), pts[pair == q], csr)
+            n_root = int(root.sum())
+            if n_root < min_size or n_root > size[b] // 2 or not _connected((regions == b) & ~root, csr):
+                continue
+            regions[root] = len(part_of)
+            part_of.append(b)
+            limb_of.append(int(L[q]))
+    return regions, np.asarray(part_of, np.int64), np.asarray(limb_of, np.int64)
+
+
+def through_roots(graph: sp.spmatrix, regions: np.ndarray, part_of: np.ndarray, limb_of: np.ndarray) -> sp.csr_matrix:
+    """`graph` without its edges from a limb to the part that holds the limb's root, so that the
+    skeleton's patch graph reaches the limb through its root only (body, root, limb)."""
+    g = sp.coo_matrix(graph)
+    a, b = regions[g.row], regions[g.col]
+    cut = np.zeros(len(a), bool)
+    for r in np.flatnonzero(limb_of >= 0).tolist():
+        limb, body = limb_of[r], part_of[r]
+        cut |= ((a == limb) & (b == body)) | ((a == body) & (b == limb))
+    keep = ~cut
+    return sp.csr_matrix((g.data[keep], (g.row[keep], g.col[keep])), shape=g.shape)
