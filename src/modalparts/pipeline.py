@@ -25,7 +25,7 @@ from .analysis.neighborhood import KINDS, neighborhood
 from .analysis.rigid_fit import fit_data, fit_parts, local_errors
 from .errors import InputError, check_int
 from .result import Decomposition
-from .rigging.roots import limb_roots, through_roots
+from .rigging.roots import limb_roots, root_bonds
 from .rigging.skeleton import Skeleton, skeleton
 from .rigging.weights import association_weights
 from .segmentation.boundary import Supports, kernels_and_supports, optimize_boundaries
@@ -161,19 +161,19 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
     """
     t = time.perf_counter()
     ops = arap_operators(points, W) if ops is None else ops
-    part_of, bones = None, W
+    part_of, bonds = None, None
     if thickness is not None and labels.max() >= 0:
         regions, part_of, limb_of = limb_roots(labels, W, thickness, min_size=_min_part_size(len(points)))
         if forms is not None:
             forms = update_forms(ops, U, *forms, labels, regions)
-        labels, bones = regions, through_roots(W, regions, part_of, limb_of)
+        labels, bonds = regions, root_bonds(part_of, limb_of)
     J = int(labels.max()) + 1
     nc = min(n_fields, U.shape[1])
     data = fit_data(points, U[:, :nc], a[:nc]) if data is None else data
     sup = kernels_and_supports(local_errors(data, fit_parts(data, labels, J)), labels, W)
     weights = association_weights(ops, points, U, labels, sup, W, n_fields=nc, forms=forms)
     t1 = time.perf_counter()
-    skel = skeleton(points, labels, weights, sup.kernel, bones)
+    skel = skeleton(points, labels, weights, sup.kernel, W, bonds=bonds)
     if part_of is not None and len(part_of) > int(part_of.max()) + 1:
         skel = dataclasses.replace(skel, parts=part_of)
     if timings is not None:

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-__all__ = ["RATIO", "limb_roots", "through_roots"]
+__all__ = ["RATIO", "limb_roots", "root_bonds"]
 
 #: how much thinner than its part a boundary must be for the part to get a limb root there
 RATIO = 1.5
@@ -119,14 +119,9 @@ def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *,
     return regions, np.asarray(part_of, np.int64), np.asarray(limb_of, np.int64)
 
 
-def through_roots(graph: sp.spmatrix, regions: np.ndarray, part_of: np.ndarray, limb_of: np.ndarray) -> sp.csr_matrix:
-    """`graph` without its edges from a limb to the part that holds the limb's root, so that the
-    skeleton's patch graph reaches the limb through its root only (body, root, limb)."""
-    g = sp.coo_matrix(graph)
-    a, b = regions[g.row], regions[g.col]
-    cut = np.zeros(len(a), bool)
-    for r in np.flatnonzero(limb_of >= 0).tolist():
-        limb, body = limb_of[r], part_of[r]
-        cut |= ((a == limb) & (b == body)) | ((a == body) & (b == limb))
-    keep = ~cut
-    return sp.csr_matrix((g.data[keep], (g.row[keep], g.col[keep])), shape=g.shape)
+
+def root_bonds(part_of: np.ndarray, limb_of: np.ndarray) -> np.ndarray:
+    """The pairs of regions the skeleton must join, ``(P, 2)``: each root to its part and to its
+    limb (body, root, limb), so that the limb swings from the root and the root from the body."""
+    r = np.flatnonzero(np.asarray(limb_of) >= 0)
+    return np.concatenate([np.c_[part_of[r], r], np.c_[r, limb_of[r]]]).astype(np.int64).reshape(-1, 2)

@@ -160,8 +160,31 @@ def _tip_centres(points: np.ndarray, labels: np.ndarray, heads: np.ndarray, pare
     return _barycentres(points, labels, r >= reach[labels] - depth[labels], J)[0]
 
 
+def _patch_tree(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, g: sp.coo_matrix, J: int, bonds):
+    """The patch graph (parts adjacent along `g`) and its minimum spanning tree under Eq. 16:
+    ``(T (J, J) symmetric, ea, eb, ew (E,) the adjacent pairs and their weights, bary (E, 3)
+    the barycentres of their boundaries)``; the pairs of `bonds` cost less than any other."""
+    a, b = labels[g.row], labels[g.col]
+    cross = a < b
+    mid = 0.5 * (points[g.row[cross]] + points[g.col[cross]])
+    ukey, inv = np.unique(a[cross] * J + b[cross], return_inverse=True)
+    inv = inv.ravel()
+    bsum = np.zeros((len(ukey), 3))
+    np.add.at(bsum, inv, mid)
+    bary = bsum / np.bincount(inv, minlength=len(ukey))[:, None]
+    ea, eb = ukey // J, ukey % J
+    overlap = np.einsum("nj,nj->j", weights[:, ea], weights[:, eb]) if len(ukey) else np.zeros(0)
+    # Eq. 16; a pair whose weights never overlap is still adjacent, at a large cost
+    ew = 1.0 / np.maximum(overlap, 1e-12 * max(float(overlap.max(initial=0.0)), 1e-300))
+    if bonds is not None and len(bonds) and len(ukey):
+        pairs = np.sort(np.asarray(bonds, np.int64).reshape(-1, 2), axis=1)
+        ew[np.isin(ukey, pairs[:, 0] * J + pairs[:, 1])] = 1e-9 * ew.min()
+    T = csgraph.minimum_spanning_tree(sp.coo_matrix((ew, (ea, eb)), shape=(J, J)).tocsr())
+    return (T + T.T).tocsr(), ea, eb, ew, bary
+
+
 def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel: np.ndarray,
-             graph: sp.spmatrix) -> Skeleton:
+             graph: sp.spmatrix, *, bonds: np.ndarray | None = None) -> Skeleton:
     """Patch graph, its MST (Eq. 16) and the joint hierarchy.
 
     Parameters
@@ -171,6 +194,8 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
     weights : (N, J) float64   association weights (Sec. 7.1)
     kernel : (N,) int64   part whose kernel holds the point, -1 if none (Sec. 6.2)
     graph : (N, N) sparse   neighbourhood graph
+    bonds : (P, 2) int64 or None   adjacent parts the tree must join (a limb root's to its part and
+        its limb, :func:`modalparts.rigging.roots.root_bonds`): their edges go first
 
     Returns
     -------
@@ -184,25 +209,8 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
     nodes, cnt = _barycentres(points, labels, kernel == labels, J)
     empty = cnt == 0
     nodes[empty] = _barycentres(points, labels, np.ones(len(labels), bool), J)[0][empty]
-    # patch graph: parts adjacent along the neighbourhood graph; boundary midpoints
     g = sp.coo_matrix(graph)
-    a, b = labels[g.row], labels[g.col]
-    cross = a < b
-    pa, pb = a[cross], b[cross]
-    mid = 0.5 * (points[g.row[cross]] + points[g.col[cross]])
-    key = pa * J + pb
-    ukey, inv = np.unique(key, return_inverse=True)
-    inv = inv.ravel()
-    bsum = np.zeros((len(ukey), 3))
-    np.add.at(bsum, inv, mid)
-    bary = bsum / np.bincount(inv, minlength=len(ukey))[:, None]
-    ea, eb = ukey // J, ukey % J
-    overlap = np.einsum("nj,nj->j", weights[:, ea], weights[:, eb]) if len(ukey) else np.zeros(0)
-    # Eq. 16; a pair whose weights never overlap is still adjacent, at a large cost
-    ew = 1.0 / np.maximum(overlap, 1e-12 * max(float(overlap.max(initial=0.0)), 1e-300))
-    G = sp.coo_matrix((ew, (ea, eb)), shape=(J, J)).tocsr()
-    T = csgraph.minimum_spanning_tree(G)
-    T = (T + T.T).tocsr()
+    T, ea, eb, ew, bary = _patch_tree(points, labels, weights, g, J, bonds)
     joint_at = {(int(x), int(y)): bary[i] for i, (x, y) in enumerate(zip(ea, eb, strict=True))}
     # roots: the mass centroid of each component's tree (a forest: one root per piece); the largest's is the main
     n_comp, comp = csgraph.connected_components(T, directed=False)
