@@ -174,7 +174,7 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
     weights = association_weights(ops, points, U, labels, sup, W, n_fields=nc, forms=forms)
     t1 = time.perf_counter()
     skel = skeleton(points, labels, weights, sup.kernel, W, bonds=bonds)
-    if part_of is not None and len(part_of) > int(part_of.max()) + 1:
+    if len(bonds if bonds is not None else ()):  # some part holds a limb root
         skel = dataclasses.replace(skel, parts=part_of)
     if timings is not None:
         timings["weights"] = t1 - t
@@ -462,11 +462,8 @@ def _stitch(shape, groups: list, subs: list, t_start: float) -> Decomposition:
     J = int(jo[-1])
     skin, skel = None, None
     if all(d.skin_weights is not None for d in subs):
-        ko = _offsets([d.skin_weights.shape[1] for d in subs])  # the pieces' joints, side by side
-        skin = np.zeros((len(shape.points), int(ko[-1])), np.float32)
-        for g, d, o in zip(groups, subs, ko, strict=False):
-            skin[g, o:o + d.skin_weights.shape[1]] = d.skin_weights
-        skel = _stitch_skeletons([d.skeleton for d in subs], [np.arange(a, b) for a, b in pairwise(ko)], jo)
+        skin, ids = _stitch_skins(len(shape.points), groups, [d.skin_weights for d in subs])
+        skel = _stitch_skeletons([d.skeleton for d in subs], ids, [np.arange(a, b) for a, b in pairwise(jo)])
         first = np.unique(skel.part_of, return_index=True)[1]  # each part's first joint
         skin[np.flatnonzero(missing), first[labels[missing]]] = 1.0
     timings = {}
@@ -529,18 +526,28 @@ def _stitch_trees(subs: list, jo: np.ndarray) -> list | None:
     return out
 
 
-def _stitch_skeletons(skels: list, ids: list, jo: np.ndarray) -> Skeleton | None:
+def _stitch_skins(n: int, rows: list, skins: list) -> tuple[np.ndarray, list]:
+    """The pieces' skin weights side by side, ``(n, J)`` float32, piece k's on its input vertices
+    `rows[k]`, and each piece's joint ids in it."""
+    ko = _offsets([w.shape[1] for w in skins])
+    skin = np.zeros((n, int(ko[-1])), np.float32)
+    for r, w, o in zip(rows, skins, ko, strict=False):
+        skin[r, o:o + w.shape[1]] = w
+    return skin, [np.arange(a, b) for a, b in pairwise(ko)]
+
+
+def _stitch_skeletons(skels: list, ids: list, part_ids: list) -> Skeleton | None:
     """The pieces' skeletons as one forest, piece k's joint j numbered ``ids[k][j]`` and its
-    parts offset by ``jo[k]``: each piece keeps its own root and bones (no bone across the
+    part p ``part_ids[k][p]``: each piece keeps its own root and bones (no bone across the
     empty space between pieces); the first piece's root is the main one."""
     if any(s is None for s in skels):
         return None
     J = int(sum(len(m) for m in ids))
     parents, parts = np.full(J, -1, np.int64), np.zeros(J, np.int64)
     heads, tails, nodes = (np.zeros((J, 3)) for _ in range(3))
-    for s, m, o in zip(skels, ids, jo, strict=False):
+    for s, m, pid in zip(skels, ids, part_ids, strict=True):
         parents[m] = np.where(s.parents >= 0, m[np.maximum(s.parents, 0)], -1)
-        heads[m], tails[m], nodes[m], parts[m] = s.heads, s.tails, s.nodes, s.part_of + o
+        heads[m], tails[m], nodes[m], parts[m] = s.heads, s.tails, s.nodes, pid[s.part_of]
     edges = np.concatenate([m[s.edges] for s, m in zip(skels, ids, strict=True)]).astype(np.int64).reshape(-1, 2)
     return Skeleton(parents, int(ids[0][skels[0].root]), heads, tails, nodes, edges,
                     np.concatenate([s.edge_weights for s in skels]).astype(np.float64),
@@ -735,7 +742,7 @@ def refine_saved_part(state: dict, part: int, *, n_parts: int | None = None, max
 def rig_saved(state: dict, point_labels: np.ndarray) -> tuple[np.ndarray, Skeleton]:
     """Weights per input vertex (float32, a column per joint) and skeleton for new labels of a
     saved decomposition, each piece of the file rigged with its own modes."""
-    skins, skels, parts, held_rows = [], [], [], []
+    skins, skels, parts, rows = [], [], [], []
     for k in range(len(state["piece_points"]) - 1):
         st, held = _piece_state(state, k)
         lo = int(state["piece_points"][k])
@@ -747,11 +754,6 @@ def rig_saved(state: dict, point_labels: np.ndarray) -> tuple[np.ndarray, Skelet
         skins.append(_skin(pw, st["points"], st["vertex_map"], st["input_points"], st["subsampled"]))
         skels.append(skel)
         parts.append(glob)
-        held_rows.append(held)
-    ko = _offsets([s.shape[1] for s in skins])
-    skin = np.zeros((len(state["input_points"]), int(ko[-1])), np.float32)
-    for held, sk, o in zip(held_rows, skins, ko, strict=False):
-        skin[held, o:o + sk.shape[1]] = sk
-    skel = _stitch_skeletons(skels, [np.arange(a, b) for a, b in pairwise(ko)], np.zeros(len(skels), np.int64))
-    part_of = np.concatenate([g[s.part_of] for g, s in zip(parts, skels, strict=True)])
-    return skin, dataclasses.replace(skel, parts=None if np.array_equal(part_of, np.arange(len(part_of))) else part_of)
+        rows.append(held)
+    skin, ids = _stitch_skins(len(state["input_points"]), rows, skins)
+    return skin, _stitch_skeletons(skels, ids, parts)

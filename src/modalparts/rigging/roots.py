@@ -4,12 +4,13 @@ A part boundary is where the shape bends, but a part may hold more than one
 place where it bends: the parts of a quadruped's body end at the knees, and
 its upper legs, which swing at the hip, stay in the body's part. A rig with one
 bone per part then cannot swing a leg from the body. So the rig gets one more
-bone in a part B for each neighbour L that leaves it through a neck: when the
-local thickness (:mod:`modalparts.segmentation.thickness`) along the boundary
-of B with L is at least `ratio` times below B's median, the points of B that
-reach that boundary through points thinner than the geometric mean of the two
-become a bone region of their own, between B's bone and L's (a thigh between
-the body and the lower leg). The parts stay as they are; only the rig has the
+bone in a part B for each neighbour L that leaves it through a neck: when both
+L's median local thickness (:mod:`modalparts.segmentation.thickness`) and the
+thickness along the boundary of B with L are at least `ratio` times below B's
+median, the points of B nearest that boundary that reach it through points
+thinner than the geometric mean of B's median and the boundary's become a bone
+region of their own, between B's bone and L's (a thigh between the body and the
+lower leg). The parts stay as they are; only the rig has the
 extra joints (docs/DESIGN.md, "Joints at limb roots").
 """
 
@@ -21,18 +22,18 @@ from scipy.sparse import csgraph
 
 __all__ = ["RATIO", "limb_roots", "root_bonds"]
 
-#: how much thinner than its part a boundary must be for the part to get a limb root there
+#: how much thinner than a part a neighbour and their boundary must be for the part to get a limb root there
 RATIO = 1.5
 
 
-def _boundaries(labels: np.ndarray, graph: sp.coo_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _boundaries(labels: np.ndarray, graph: sp.coo_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Every ordered pair (B, L) of adjacent parts and the points of B along the boundary:
     ``(B (P,), L (P,), points of B (M,), their pair (M,))``, sorted by pair."""
     a, b = labels[graph.row], labels[graph.col]
     cross = (a != b) & (a >= 0) & (b >= 0)
     J = int(labels.max()) + 1
     key = a[cross] * J + b[cross]  # the point graph.row of part a faces part b
-    keys, first = np.unique(np.c_[key, graph.row[cross]], axis=0, return_index=True)
+    keys = np.unique(np.c_[key, graph.row[cross]], axis=0)
     pair_keys, pair = np.unique(keys[:, 0], return_inverse=True)
     return pair_keys // J, pair_keys % J, keys[:, 1], pair
 
@@ -61,10 +62,12 @@ def _nearest_boundary(inside: np.ndarray, seeds: list, graph: sp.csr_matrix) -> 
     which = np.repeat(np.arange(len(seeds)), [len(s) for s in seeds])
     _, _, source = csgraph.dijkstra(graph[idx][:, idx], directed=False, indices=starts, unweighted=True,
                                     min_only=True, return_predecessors=True)
+    seed_of = np.full(len(idx), -1)
+    unique, first = np.unique(starts, return_index=True)  # a point on two boundaries: the first set's
+    seed_of[unique] = which[first]
     out = np.full(len(inside), -1)
     reached = source >= 0
-    order = np.argsort(starts, kind="stable")
-    out[idx[reached]] = which[order[np.searchsorted(starts, source[reached], sorter=order)]]
+    out[idx[reached]] = seed_of[source[reached]]
     return out
 
 
@@ -83,7 +86,7 @@ def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *,
     graph : (n, n) sparse   their neighbourhood graph
     thickness : (n,) float64   local thickness (:func:`modalparts.segmentation.thickness.local_thickness`)
     min_size : int   a root region of fewer points is not made
-    ratio : float   how much thinner than the part's median the boundary must be
+    ratio : float   how much thinner than the part's median the limb's and the boundary's must be
 
     Returns
     -------
@@ -117,7 +120,6 @@ def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *,
             part_of.append(b)
             limb_of.append(int(L[q]))
     return regions, np.asarray(part_of, np.int64), np.asarray(limb_of, np.int64)
-
 
 
 def root_bonds(part_of: np.ndarray, limb_of: np.ndarray) -> np.ndarray:
