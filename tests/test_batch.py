@@ -314,11 +314,17 @@ def test_cli_local_cluster_memory_limit(good, tmp_path, monkeypatch, capsys):
             made.update(kw, config={k: dask.config.get(k) for k in ("distributed.scheduler.allowed-failures",
                                                                    "distributed.nanny.pre-spawn-environ")})
             super().__init__(**kw)
-            with distributed.Client(self) as c:
-                made["limits"] = [w["memory_limit"] for w in c.scheduler_info()["workers"].values()]
-                c.register_plugin(DieOn("hog", tmp_path, how="memory"), name="hog")
+
+    class RecordingClient(distributed.Client):
+        # the batch's own client records and plugs in: a second client on the cluster, closed before the
+        # batch's opens, once left the cluster's events on a stopped loop ("bound to a different event loop")
+        def __init__(self, cluster, **kw):
+            super().__init__(cluster, **kw)
+            made["limits"] = [w["memory_limit"] for w in self.scheduler_info()["workers"].values()]
+            self.register_plugin(DieOn("hog", tmp_path, how="memory"), name="hog")
 
     monkeypatch.setattr(distributed, "LocalCluster", Recording)
+    monkeypatch.setattr(distributed, "Client", RecordingClient)
     hog = tmp_path / "hog.obj"
     hog.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
     out = tmp_path / "out"
