@@ -312,7 +312,8 @@ def test_cli_local_cluster_memory_limit(good, tmp_path, monkeypatch, capsys):
     class Recording(distributed.LocalCluster):
         def __init__(self, **kw):
             made.update(kw, config={k: dask.config.get(k) for k in ("distributed.scheduler.allowed-failures",
-                                                                   "distributed.nanny.pre-spawn-environ")})
+                                                                   "distributed.nanny.pre-spawn-environ",
+                                                                   "distributed.worker.profile.enabled")})
             super().__init__(**kw)
 
     class RecordingClient(distributed.Client):
@@ -333,6 +334,7 @@ def test_cli_local_cluster_memory_limit(good, tmp_path, monkeypatch, capsys):
     assert made["n_workers"] == 2 and made["threads_per_worker"] == 1 and made["processes"]
     assert made["memory_limit"] == 800e6 and made["limits"] == [800e6, 800e6]
     assert made["config"]["distributed.scheduler.allowed-failures"] == 1
+    assert made["config"]["distributed.worker.profile.enabled"] is False  # no sampling of the tasks' stacks
     from modalparts.batch import _cores
 
     # the cores shared out: two workers of one BLAS thread on two cores
