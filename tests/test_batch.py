@@ -357,3 +357,35 @@ def test_dashboard_address_is_printed(good, client, tmp_path, monkeypatch, caplo
     with caplog.at_level(logging.INFO, logger="modalparts.batch"):
         assert batch([str(good[0])], tmp_path, client=client, **OPTS)[0]["status"] == "ok"
     assert "Dask dashboard at http://127.0.0.1:8787/status" in caplog.text
+
+
+def test_progress_bar_redraws_one_line_and_prints_errors_above():
+    """On a terminal the per-input lines become one bar redrawn in place; an error and other lines
+    are printed above it, and the bar ends with its own line when the last input finishes."""
+    import io
+
+    from modalparts.cli import ProgressBar
+
+    stream = io.StringIO()
+    logger = logging.getLogger("modalparts.test-progress")
+    handler = ProgressBar(stream)
+    handler.setFormatter(logging.Formatter("modalparts: %(message)s"))
+    logger.handlers[:], logger.propagate = [handler], False
+    logger.setLevel(logging.INFO)
+
+    def step(k, failed, ok, eta=""):
+        logger.info("[%d/3] row", k, extra={"progress": {"finished": k, "total": 3, "failed": failed, "ok": ok,
+                                                         "eta": eta}})
+
+    step(1, 0, True, "about 8 s left")
+    assert "modalparts: [1/3]" not in stream.getvalue()  # an ok input: only the bar
+    assert stream.getvalue().endswith("] 1/3 | done 1, failed 0, remaining 2, about 8 s left")
+    step(2, 1, False)
+    lines = stream.getvalue().split("\r\x1b[K")
+    assert lines[-1].startswith("modalparts: [2/3] row\n[") and "done 1, failed 1, remaining 1" in lines[-1]
+    logger.warning("a warning")
+    assert stream.getvalue().split("\r\x1b[K")[-1].startswith("modalparts: a warning\n[")  # above, bar redrawn
+    step(3, 1, True)
+    assert stream.getvalue().endswith("[" + "#" * ProgressBar.WIDTH + "] 3/3 | done 2, failed 1, remaining 0\n")
+    logger.info("batch: 2 done")
+    assert stream.getvalue().endswith("\r\x1b[Kmodalparts: batch: 2 done\n")  # no bar left behind

@@ -558,9 +558,11 @@ def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, cl
                     elapsed = time.perf_counter() - t_start
                     eta = elapsed / finished * left
                     what = f"ok, {row['parts']} parts" if row["status"] == "ok" else f"error: {row['error']}"
+                    ahead = f"about {_clock(eta)} left" if left and elapsed > 1 else ""
                     log.info("[%d/%d] %s: %s, %.1f s | done %d, failed %d, remaining %d%s", finished, len(todo), name,
-                             what, row["seconds"] or 0.0, finished - failed, failed, left,
-                             f", about {_clock(eta)} left" if left and elapsed > 1 else "")
+                             what, row["seconds"] or 0.0, finished - failed, failed, left, ahead and f", {ahead}",
+                             extra={"progress": {"finished": finished, "total": len(todo), "failed": failed,
+                                                 "ok": row["status"] == "ok", "eta": ahead}})
         except BaseException:
             c.cancel(list(futures))
             raise

@@ -383,11 +383,42 @@ def _message(exc: BaseException) -> str:
     return str(exc)
 
 
+class ProgressBar(logging.StreamHandler):
+    """On a terminal, the batch's line per finished input becomes one bar redrawn in place (done,
+    failed, remaining, the time left); an input's error and every other line are printed above it."""
+
+    WIDTH = 30
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self.bar = ""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            p = getattr(record, "progress", None)
+            out = "\r\x1b[K"  # back to the line's start, the bar erased
+            if p is None or not p["ok"]:
+                out += self.format(record) + "\n"
+            if p is not None:
+                k = self.WIDTH * p["finished"] // max(p["total"], 1)
+                self.bar = (f"[{'#' * k}{'.' * (self.WIDTH - k)}] {p['finished']}/{p['total']} | done "
+                            f"{p['finished'] - p['failed']}, failed {p['failed']}, remaining "
+                            f"{p['total'] - p['finished']}" + (f", {p['eta']}" if p["eta"] else ""))
+                if p["finished"] >= p["total"]:
+                    out += self.bar + "\n"
+                    self.bar = ""
+            self.stream.write(out + self.bar)
+            self.flush()
+        except Exception:  # noqa: BLE001 - logging's own contract
+            self.handleError(record)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     level = logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO
-    handler = logging.StreamHandler(sys.stderr)
+    bar = args.command == "batch" and not args.verbose and sys.stderr.isatty()
+    handler = ProgressBar(sys.stderr) if bar else logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("modalparts: %(message)s"))
     root = logging.getLogger("modalparts")
     root.handlers[:] = [handler]
