@@ -1,7 +1,7 @@
 """The batch's speed-up and its engine's overhead, as a user waits for them (issue 21).
 
     python benchmarks/batch_speed.py [--data ../shared/data/psb-wide/off] [--every 1] [--jobs 2]
-                                     [--out /tmp/batch-speed] [--tiny 20]
+                                     [--out DIR] [--tiny 20]
 
 1. The same inputs (every ``--every``-th file of ``--data``) one after another, ``modalparts decompose
    FILES -o OUT/seq --no-preview --no-rig`` in one process, then ``modalparts batch @list -o OUT/batch
