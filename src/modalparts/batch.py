@@ -495,12 +495,40 @@ def batch(inputs, out, *, client=None, scheduler=None, jobs=None, memory_limit="
     return result
 
 
+def _finished_row(future, path, name) -> dict:
+    """The index row of a finished task: its own, or an error row when its worker died, the scheduler
+    cancelled it or it could not run."""
+    from concurrent.futures import CancelledError
+
+    from distributed import KilledWorker
+
+    try:
+        return future.result()
+    except KilledWorker as exc:
+        return _row(path, name, status="error",
+                    error=f"its worker died {exc.allowed_failures + 1} times (killed, or over its memory limit)")
+    except CancelledError:
+        return _row(path, name, status="error", error="cancelled on the scheduler")
+    except Exception as exc:  # noqa: BLE001 - e.g. a worker without modalparts
+        return _row(path, name, status="error", error=_one_line(exc))
+
+
+def _log_progress(row: dict, finished: int, failed: int, total: int, elapsed: float) -> None:
+    """The line of a finished input, with done / failed / remaining and the time left (the mean task so
+    far times the inputs left); its ``progress`` is what :class:`modalparts.cli.ProgressBar` draws."""
+    left = total - finished
+    ahead = f"about {_clock(elapsed / finished * left)} left" if left and elapsed > 1 else ""
+    what = f"ok, {row['parts']} parts" if row["status"] == "ok" else f"error: {row['error']}"
+    log.info("[%d/%d] %s: %s, %.1f s | done %d, failed %d, remaining %d%s", finished, total, row["output"], what,
+             row["seconds"] or 0.0, finished - failed, failed, left, ahead and f", {ahead}",
+             extra={"progress": {"finished": finished, "total": total, "failed": failed, "ok": row["status"] == "ok",
+                                 "eta": ahead}})
+
+
 def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, client, scheduler, jobs,
                memory_limit) -> None:
     """Submit `todo`'s tasks; put each row in `rows` and append it to `index` as it finishes."""
-    from concurrent.futures import CancelledError
-
-    from distributed import KilledWorker, as_completed
+    from distributed import as_completed
 
     # the largest inputs first, so that the last to finish are short
     sizes = [p.stat().st_size if p.is_file() else 0 for p, _ in todo]
@@ -537,16 +565,7 @@ def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, cl
                 for f in ac:
                     pending.discard(f)
                     p, name = futures[f]
-                    try:
-                        row = f.result()
-                    except KilledWorker as exc:
-                        row = _row(p, name, status="error",
-                                   error=f"its worker died {exc.allowed_failures + 1} times (killed, or over its "
-                                         "memory limit)")
-                    except CancelledError:
-                        row = _row(p, name, status="error", error="cancelled on the scheduler")
-                    except Exception as exc:  # noqa: BLE001 - e.g. a worker without modalparts
-                        row = _row(p, name, status="error", error=_one_line(exc))
+                    row = _finished_row(f, p, name)
                     f.release()
                     submit_more(ac)
                     rows[name] = row
@@ -554,15 +573,7 @@ def _run_tasks(todo, out, options, preview, timeout, version, rows, index, *, cl
                     fh.flush()
                     finished += 1
                     failed += row["status"] != "ok"
-                    left = len(todo) - finished
-                    elapsed = time.perf_counter() - t_start
-                    eta = elapsed / finished * left
-                    what = f"ok, {row['parts']} parts" if row["status"] == "ok" else f"error: {row['error']}"
-                    ahead = f"about {_clock(eta)} left" if left and elapsed > 1 else ""
-                    log.info("[%d/%d] %s: %s, %.1f s | done %d, failed %d, remaining %d%s", finished, len(todo), name,
-                             what, row["seconds"] or 0.0, finished - failed, failed, left, ahead and f", {ahead}",
-                             extra={"progress": {"finished": finished, "total": len(todo), "failed": failed,
-                                                 "ok": row["status"] == "ok", "eta": ahead}})
+                    _log_progress(row, finished, failed, len(todo), time.perf_counter() - t_start)
         except BaseException:
             c.cancel(list(futures))
             raise
