@@ -327,8 +327,8 @@ def _engine(client, scheduler, jobs, memory_limit):
     # 6.5-7.5 s in a worker against 4.7-6.3 s with glibc's own (4.2-5.1 s in-process)
     environ.pop("MALLOC_TRIM_THRESHOLD_", None)
     # the engine's own wake-ups kept off the cores the tasks need: no sampling profiler in the workers (every
-    # 10 ms), the event loops' tick every second (was 20 ms), the system monitor every 5 s; 41 psb-wide
-    # models on 2 workers: 62.1 s against 66.2 s (docs/EXPERIMENTS.md, 2026-12-18, fourth session)
+    # 10 ms), the event loops' tick every second (was 20 ms), the system monitor every 5 s (docs/DESIGN.md,
+    # "Many inputs on Dask")
     quiet = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
              "distributed.admin.system-monitor.interval": "5s"}
     with dask.config.set({"distributed.scheduler.allowed-failures": 1, "distributed.nanny.pre-spawn-environ": environ,

@@ -464,8 +464,7 @@ def _stitch(shape, groups: list, subs: list, t_start: float) -> Decomposition:
     if all(d.skin_weights is not None for d in subs):
         skin, ids = _stitch_skins(len(shape.points), groups, [d.skin_weights for d in subs])
         skel = _stitch_skeletons([d.skeleton for d in subs], ids, [np.arange(a, b) for a, b in pairwise(jo)])
-        first = np.unique(skel.part_of, return_index=True)[1]  # each part's first joint
-        skin[np.flatnonzero(missing), first[labels[missing]]] = 1.0
+        skin[np.flatnonzero(missing), skel.own_joints[labels[missing]]] = 1.0
     timings = {}
     for d in subs:
         for key, v in d.timings.items():

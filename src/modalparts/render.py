@@ -273,7 +273,7 @@ def _rig_row(fig, spec, dec, frame, big):
     # a limb root's bone takes its part's colour, darkened, so that it shows where it blends
     part_of = dec.skeleton.part_of
     shade = np.full((len(part_of), 1), 0.6)
-    shade[np.unique(part_of, return_index=True)[1]] = 1.0
+    shade[dec.skeleton.own_joints] = 1.0
     joint_colors = colors[part_of] * shade
     draw_shape(ax, pts, faces, np.clip(w @ joint_colors, 0, 1), frame, title="association weights (Sec. 7.1), blended")
     ax = fig.add_subplot(sub[0, 2])

@@ -70,6 +70,11 @@ class Skeleton:
         return np.arange(len(self.parents)) if self.parts is None else np.asarray(self.parts, np.int64)
 
     @property
+    def own_joints(self) -> np.ndarray:
+        """The joint of each part's own bone (its first joint; the limb roots it holds come after), ``(K,)`` int64."""
+        return np.unique(self.part_of, return_index=True)[1]
+
+    @property
     def names(self) -> list[str]:
         """``part_k`` for part k's first joint, ``part_k_1``, ``part_k_2`` ... for the limb roots it holds."""
         seen: dict[int, int] = {}
