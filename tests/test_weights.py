@@ -64,3 +64,52 @@ def test_association_weights_on_a_chain(chain4):
     truth_of_part = np.array([np.bincount(lab[dec.labels == j]).argmax() for j in range(4)])
     gap = np.abs(truth_of_part[top2[:, 0]] - truth_of_part[top2[:, 1]])
     assert (gap == 1).mean() > 0.95
+
+
+def test_neck_blend_spreads_each_joint_by_its_neck_width():
+    """On a tube of three regions whose neck widths are 20 and 5 edge lengths, each joint's blend
+    zone spreads by its own neck's width (the std of the child subtree's weight profile along the tube)."""
+    import scipy.sparse as sp
+
+    from modalparts.rigging.weights import neck_blend
+
+    L, R = 600, 8  # rings along the tube, points per ring
+    idx = np.arange(L * R).reshape(L, R)
+    a = np.concatenate([idx[:-1].ravel(), idx.ravel()])
+    b = np.concatenate([idx[1:].ravel(), np.roll(idx, -1, axis=1).ravel()])
+    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(L * R, L * R))
+    A = (A + A.T).tocsr()
+    ring = idx.ravel() // R
+    labels = np.repeat([0, 1, 2], 200)[ring]
+    widths = np.where(ring < 300, 20.0, 5.0)
+    out = neck_blend(np.eye(3)[labels], labels, np.array([-1, 0, 1]), A, widths, 1.0)
+    assert (out >= 0).all() and np.allclose(out.sum(axis=1), 1)
+    assert np.allclose(out[ring < 100, 0], 1, atol=1e-3) and np.allclose(out[ring >= 450, 2], 1, atol=1e-6)
+    assert (out[ring < 300, 2] < 1e-6).all()  # the thin joint's zone stays at its own joint
+    prof = np.array([out[ring == i].mean(axis=0) for i in range(L)])
+    for j, neck in [(1, 20.0), (2, 5.0)]:
+        d = np.diff(prof[:, j:].sum(axis=1))  # the child subtree's weight rises across its joint
+        x = np.arange(L - 1) + 0.5
+        m = (d * x).sum() / d.sum()
+        assert abs(m - 200 * j + 0.5) < 1
+        assert np.sqrt((d * (x - m) ** 2).sum() / d.sum()) == pytest.approx(neck, rel=0.1)
+
+
+def test_heat_diffuse_is_the_heat_kernel_of_the_walk():
+    """The Chebyshev series equals exp(-t (I - P)) column by column, each column at its own time."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import expm_multiply
+
+    from modalparts.rigging.weights import heat_diffuse
+
+    n = 300
+    A = sp.random(n, n, density=0.03, random_state=1)
+    A = ((A + A.T) > 0).astype(np.float64)
+    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1)
+    L = sp.eye(n) - sp.diags(1 / deg) @ A
+    V = np.random.default_rng(1).random((n, 3))
+    t = np.array([0.0, 4.0, 250.0])
+    ref = np.stack([expm_multiply(-tj * L, V[:, j]) for j, tj in enumerate(t)], axis=1)
+    out = heat_diffuse(V, A, t)
+    assert np.abs(out - ref).max() < 1e-5
+    assert np.array_equal(out[:, 0], V[:, 0])  # time 0 leaves a column as it is

@@ -27,7 +27,7 @@ from .errors import InputError, check_int
 from .result import Decomposition
 from .rigging.roots import limb_roots, root_bonds
 from .rigging.skeleton import Skeleton, skeleton
-from .rigging.weights import association_weights
+from .rigging.weights import association_weights, neck_blend
 from .segmentation.boundary import Supports, kernels_and_supports, optimize_boundaries
 from .segmentation.clustering import Clustering, cluster, merge_small_parts
 from .segmentation.creases import crease_normals, edge_capacities, snap_to_creases
@@ -151,7 +151,8 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
 
     With the local `thickness` ``(n,)``, a part gets one more bone for each limb that leaves
     it through a neck (:func:`modalparts.rigging.roots.limb_roots`: a thigh between the body
-    and the lower leg); the skeleton's ``parts`` say which part each joint lies in.
+    and the lower leg); the skeleton's ``parts`` say which part each joint lies in, and each
+    joint's blend zone is as wide as its neck (:func:`modalparts.rigging.weights.neck_blend`).
     Kernels and supports are those of the bone regions, from the errors of the
     `n_fields` lowest modes (the ones that drive the clustering). Seconds of
     each stage go to `timings` (keys ``weights``, ``skeleton``) when given;
@@ -176,6 +177,8 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
     skel = skeleton(points, labels, weights, sup.kernel, W, bonds=bonds)
     if len(bonds if bonds is not None else ()):  # some part holds a limb root
         skel = dataclasses.replace(skel, parts=part_of)
+    if thickness is not None:
+        weights = neck_blend(weights, labels, skel.parents, W, thickness, float(np.linalg.norm(ops.d, axis=1).mean()))
     if timings is not None:
         timings["weights"] = t1 - t
         timings["skeleton"] = time.perf_counter() - t1

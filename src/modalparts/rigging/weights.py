@@ -18,6 +18,8 @@ subset whose weights are all non-negative. Then Laplacian smoothing along the
 neighbourhood graph, rows renormalized. The paper's "few steps" are in units
 of the mesh's edges; here the number of steps follows the resolution so that
 the blend zone is `blend` (1.5%) of the diagonal wide at any vertex count.
+Once the skeleton is known, :func:`neck_blend` widens each joint's blend zone
+to its neck's width (docs/DESIGN.md, "Blend zones as wide as the neck").
 
 Choices the paper leaves open: the kernel motion is the least-squares fit
 over the kernel (the paper's min-max fit would need a linear program per part
@@ -39,7 +41,7 @@ from ..analysis.rigid_fit import fit_data, fit_parts
 from ..segmentation.boundary import Supports
 from ..segmentation.local_modes import local_fields, part_forms
 
-__all__ = ["association_weights", "simplex_least_squares", "smooth_weights"]
+__all__ = ["association_weights", "heat_diffuse", "neck_blend", "simplex_least_squares", "smooth_weights"]
 
 log = logging.getLogger(__name__)
 
@@ -93,16 +95,45 @@ def simplex_least_squares(Q: np.ndarray, q: np.ndarray) -> np.ndarray:
 
 def smooth_weights(weights: np.ndarray, graph: sp.spmatrix, *, steps: int = 3, alpha: float = 0.5) -> np.ndarray:
     """A few steps of Laplacian smoothing ``w <- (1 - alpha) w + alpha mean_{j in N_i} w_j``, rows renormalized."""
-    A = sp.csr_matrix(graph, copy=True)
-    A.data[:] = 1.0
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    Dinv = sp.diags(1.0 / np.maximum(deg, 1.0))
-    P = Dinv @ A
+    P = _walk(graph)
     w = np.asarray(weights, np.float64)
     for _ in range(steps):
         w = (1.0 - alpha) * w + alpha * (P @ w)
         w /= w.sum(axis=1, keepdims=True)
     return w
+
+
+def _walk(graph: sp.spmatrix) -> sp.csr_matrix:
+    """The random walk's matrix on `graph`'s edges, ``P = D^-1 A`` (A binary)."""
+    A = sp.csr_matrix(graph, copy=True)
+    A.data[:] = 1.0
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    return sp.diags(1.0 / np.maximum(deg, 1.0)) @ A
+
+
+def heat_diffuse(values: np.ndarray, graph: sp.spmatrix, times: np.ndarray, *, tol: float = 1e-7) -> np.ndarray:
+    """Each column of `values` ``(N, J)`` diffused along `graph` for its own time `times` ``(J,)``:
+    ``exp(-t_j (I - P)) v_j`` with ``P`` the random walk, a walk of Poisson(t_j) steps.
+
+    Evaluated as a Chebyshev series in ``P`` (whose spectrum lies in [-1, 1]), its coefficients
+    ``2 I_k(t) e^(-t)``; the terms shared by all columns, each with its own coefficients. Its length
+    grows as ``sqrt(t)`` where explicit steps need ``t`` of them; terms are kept while a coefficient
+    is above `tol`.
+    """
+    from scipy.special import ive
+
+    V = np.asarray(values, np.float64)
+    t = np.asarray(times, np.float64)
+    n_terms = 1
+    while (ive(n_terms, t) > tol).any():
+        n_terms += 1
+    P = _walk(graph)
+    prev, cur = V, P @ V
+    out = ive(0, t) * prev + 2.0 * ive(1, t) * cur
+    for k in range(2, n_terms):
+        prev, cur = cur, 2.0 * (P @ cur) - prev
+        out += 2.0 * ive(k, t) * cur
+    return out
 
 
 def association_weights(
@@ -170,6 +201,87 @@ def association_weights(
         W = smooth_weights(W, graph, steps=steps, alpha=0.5)
     log.debug("weights: %d groups, %d points shared", len(multi), int(np.isin(inverse, multi).sum()))
     return W
+
+
+#: the neck blend drops weights below this
+MIN_WEIGHT = 1e-3
+
+
+def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, graph: sp.spmatrix,
+               widths: np.ndarray, h: float) -> np.ndarray:
+    """Weights whose blend zone at each joint is as wide as the joint's neck: ``(N, J)``, rows >= 0
+    summing to 1.
+
+    For every joint ``j`` the weight of its subtree ``S_j`` (its column and its descendants') is
+    diffused along `graph` (:func:`heat_diffuse`) until it has spread by the neck's width ``r_j``,
+    the median of `widths` (the local thickness) on the boundary between its region and its
+    parent's, so that a thigh swings the flank above it while a knee blends over the knee alone: a
+    walk of Poisson(t) steps along a surface's edges of mean length `h` spreads by
+    ``h sqrt(t / 2)``, so ``t_j = 2 (r_j / h)^2``. The subtrees are then nested again (a child's at
+    most its parent's, siblings together at most theirs) and the weights are their differences,
+    ``w_j = S_j - sum_{children c} S_c``, those below `MIN_WEIGHT` dropped (docs/DESIGN.md, "Blend
+    zones as wide as the neck").
+
+    Parameters
+    ----------
+    weights : (N, J) float   association weights, a column per joint (rows sum to 1)
+    labels : (N,) int   each point's joint region, 0..J-1
+    parents : (J,) int   the skeleton's parent of each joint, -1 for a root
+    graph : (N, N) sparse   the neighbourhood graph
+    widths : (N,) float   the local thickness (medial radius), in the points' units
+    h : float   the graph's mean edge length
+    """
+    W = np.asarray(weights, np.float64)
+    parents = np.asarray(parents, np.int64)
+    J = W.shape[1]
+    order = _top_down(parents)
+    S = W.copy()
+    for j in order[::-1]:  # children before parents: each column becomes its subtree's weight
+        if parents[j] >= 0:
+            S[:, parents[j]] += S[:, j]
+    r = _neck_widths(labels, parents, graph, widths)
+    if not r.max(initial=0.0) > 0 or not h > 0:
+        return W
+    S = heat_diffuse(S, graph, 2.0 * (r / h) ** 2)
+    for p in order:  # parents before children: nest the subtrees again
+        kids = np.flatnonzero(parents == p)
+        if len(kids):
+            S[:, kids] = np.minimum(S[:, kids], S[:, [p]])
+            over = S[:, kids].sum(axis=1) / np.maximum(S[:, p], 1e-300)
+            S[:, kids] /= np.maximum(over, 1.0)[:, None]
+    out = S.copy()
+    for j in range(J):
+        if parents[j] >= 0:
+            out[:, parents[j]] -= S[:, j]
+    out[out < MIN_WEIGHT] = 0.0  # the diffusion's far tails: a point away from the joint keeps its bones alone
+    return out / np.maximum(out.sum(axis=1, keepdims=True), 1e-300)
+
+
+def _top_down(parents: np.ndarray) -> np.ndarray:
+    """The joints ordered parents before children (roots first)."""
+    depth = np.zeros(len(parents), np.int64)
+    for j in range(len(parents)):
+        k = j
+        while parents[k] >= 0:
+            depth[j] += 1
+            k = parents[k]
+    return np.argsort(depth, kind="stable")
+
+
+def _neck_widths(labels: np.ndarray, parents: np.ndarray, graph: sp.spmatrix, widths: np.ndarray) -> np.ndarray:
+    """Per joint the median of `widths` at both ends of the graph edges between its region and its
+    parent's: ``(J,)``, 0 for a root or a joint whose region does not touch its parent's."""
+    g = sp.coo_matrix(graph)
+    a, b = labels[g.row], labels[g.col]
+    child = np.where(parents[a] == b, a, np.where(parents[b] == a, b, -1))
+    keep = child >= 0
+    r = np.zeros(len(parents))
+    if keep.any():
+        vals = np.asarray(widths, np.float64)[g.row[keep]]
+        who = child[keep]
+        for j in np.unique(who):
+            r[j] = float(np.median(vals[who == j]))
+    return r
 
 
 def _group_weights(ops, points, U, labels, kernel, parts, pts, A, S, n_fields):
