@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from pathlib import Path
@@ -165,8 +166,9 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=None, help=f"comma-separated measures among {','.join(TARGETS)} (default all)")
     ap.add_argument("--batch", action="store_true",
                     help="decompose through modalparts.batch on a local Dask cluster of --jobs workers")
-    ap.add_argument("--out", type=Path, default=Path("/tmp/bench-out/invariance"),
-                    help="with --batch: the folder of its inputs and results (default /tmp/bench-out/invariance)")
+    ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "bench-out" / "invariance",
+                    help="with --batch: the folder of its inputs and results (default: bench-out/invariance in the "
+                         "system's temporary folder)")
     args = ap.parse_args(argv)
     only = None if args.only is None else args.only.split(",")
     if only is not None and not set(only) <= set(TARGETS):

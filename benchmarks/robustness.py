@@ -1,6 +1,6 @@
 """Robustness (the paper's Fig. 7 and more): perturb a model, decompose again, compare with the clean result.
 
-    python benchmarks/robustness.py [--data ../shared/data] [--models horse 1 81 201] [--out /tmp/bench-out]
+    python benchmarks/robustness.py [--data ../shared/data] [--models horse 1 81 201] [--out OUT]
                                     [--markdown PATH] [--perturbations NAME ...] [--seed 0] [--batch [--jobs N]]
                                     [--[no-]hierarchy] [--[no-]creases]
 
@@ -50,6 +50,7 @@ import os
 import platform
 import shlex
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -494,7 +495,7 @@ def main(argv=None) -> None:
     ap.add_argument("--models", nargs="+", default=list(DEFAULT_MODELS),
                     help="horse (DATA/poses/NAME), PSB ids, or mesh paths; commas also separate")
     ap.add_argument("--perturbations", nargs="+", default=list(DEFAULT_PERTURBATIONS), choices=PERTURBATIONS)
-    ap.add_argument("--out", type=Path, default=Path("/tmp/bench-out"))
+    ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "bench-out")
     ap.add_argument("--markdown", type=Path, default=None)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--batch", action="store_true",

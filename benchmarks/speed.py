@@ -1,6 +1,6 @@
 """Wall-clock and peak memory of ``modalparts decompose`` as a user runs it, beside CGAL's SDF segmentation.
 
-    python benchmarks/speed.py [--data ../shared/data] [--cgal ../cgal/sdf_seg_boostgc] [--out /tmp/speed]
+    python benchmarks/speed.py [--data ../shared/data] [--cgal ../cgal/sdf_seg_boostgc] [--out OUT]
                                [--cases 25k 5k horse-48k cloud-1m] [--repeat 1] [-- EXTRA DECOMPOSE OPTIONS]
 
 Cases (issue 18 targets in brackets):
