@@ -1,5 +1,5 @@
-"""The package's import graph runs in layers, with no cycle (docs/DESIGN.md, "Architecture"), and
-no function is longer than 80 lines.
+"""The package's import graph runs in layers, with no cycle (docs/DESIGN.md, "Architecture"), no
+function is longer than 80 lines, the README stays short and no file holds a machine's own path.
 
 Every relative import of every module (those inside functions too) must point to a room of a
 lower layer or to the module's own room; a room is a subpackage (``analysis``, ``segmentation``,
@@ -7,6 +7,7 @@ lower layer or to the module's own room; a room is a subpackage (``analysis``, `
 """
 
 import ast
+import re
 from pathlib import Path
 
 import modalparts
@@ -86,3 +87,25 @@ def test_no_function_longer_than_80_lines():
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 80:
                 long.append(f"{path.relative_to(PACKAGE)}:{node.name}")
     assert long == []
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_readme_is_short():
+    assert (REPO / "README.md").stat().st_size < 8000
+
+
+def test_no_machine_paths_in_the_repository():
+    """Paths under a machine's own folders (a home, /work, /tmp ...) hold on that machine only; the
+    docs and benchmarks speak of paths relative to the repository."""
+    pattern = re.compile(r"(?<![\w.])/(?:work|home|root|tmp|mnt|Users)/")
+    found = []
+    for folder in ("src", "tests", "benchmarks", "docs", ".ci"):
+        for path in (REPO / folder).rglob("*"):
+            if path.is_file() and path.suffix in {".py", ".md", ".txt", ".json", ".toml", ""}:
+                text = path.read_text(errors="replace")
+                found += [f"{path.relative_to(REPO)}: {m.group(0)}" for m in pattern.finditer(text)]
+    text = (REPO / "README.md").read_text()
+    found += [f"README.md: {m.group(0)}" for m in pattern.finditer(text)]
+    assert found == []
