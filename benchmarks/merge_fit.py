@@ -44,7 +44,7 @@ from modalparts.segmentation.local_modes import part_forms
 sys.path.insert(0, str(Path(__file__).parent))
 from psb import cache_modes, model_ids  # noqa: E402
 
-NAMES = ("crease", "thickness change", "participation")
+NAMES = ("crease", "thickness change", "participation", "opposed")
 
 
 def vertex_labels(faces: np.ndarray, face_labels: np.ndarray, n: int) -> np.ndarray:
@@ -64,7 +64,7 @@ def _majority(labels: np.ndarray, human: np.ndarray, J: int) -> np.ndarray:
 
 def oracle_pairs(ops, points, U, labels, bm, humans: np.ndarray, weights=None):
     """The humans' merge of `labels` (or, with `weights`, the merge's own with those
-    weights): every pair seen, ``(x (m, 3 + N_EXTRA), y (m,))``, y the share of
+    weights): every pair seen, ``(x (m, len(NAMES) + N_EXTRA), y (m,))``, y the share of
     `humans` ``(h, n)`` (labels per point) that separate the pair."""
     labels = np.asarray(labels, np.int64).copy()
     J = int(labels.max()) + 1
@@ -87,7 +87,7 @@ def oracle_pairs(ops, points, U, labels, bm, humans: np.ndarray, weights=None):
             break
         labels, A, S = merge_mod.join_parts(labels, A, S, *(int(v) for v in pairs[k]))
     if not seen:
-        return np.zeros((0, 3 + N_EXTRA)), np.zeros(0)
+        return np.zeros((0, len(NAMES) + N_EXTRA)), np.zeros(0)
     x = np.array(list(seen.keys()))
     ex = np.array([v[1] for v in seen.values()])
     return np.column_stack([x, ex]), np.array([v[0] for v in seen.values()])
@@ -151,7 +151,7 @@ def model_pairs(data: Path, mid: int, modes_cache: Path | None, options: dict,
         decompose(shape, rigging=False, **options)
     finally:
         pipeline.merge_parts = merge
-    return (np.concatenate(xs) if xs else np.zeros((0, 3 + N_EXTRA)),
+    return (np.concatenate(xs) if xs else np.zeros((0, len(NAMES) + N_EXTRA)),
             np.concatenate(ys) if ys else np.zeros(0))
 
 
@@ -243,7 +243,7 @@ def main(argv=None) -> int:
         return 0
     if args.saved is not None:
         z = np.load(args.saved)
-        report(z["x"][:, :3], z["y"], z["model"])
+        report(z["x"][:, :len(NAMES)], z["y"], z["model"])
         return 0
     if args.data is None:
         ap.error("DATA_DIR or --from is needed")
@@ -260,7 +260,7 @@ def main(argv=None) -> int:
     model = np.concatenate([np.full(len(r[1]), m) for m, r in zip(ids, res, strict=True)])
     if args.pairs is not None:
         np.savez(args.pairs, x=x, y=y, model=model)
-    report(x[:, :3], y, model)
+    report(x[:, :len(NAMES)], y, model)
     return 0
 
 

@@ -7,7 +7,14 @@ from modalparts.analysis.energy import arap_hessian, arap_operators
 from modalparts.analysis.modes import compute_modes
 from modalparts.analysis.neighborhood import neighborhood
 from modalparts.segmentation.creases import crease_normals, edge_capacities
-from modalparts.segmentation.merge import SUPPORT, boundary_measures, boundary_probability, merge_parts, merge_tree
+from modalparts.segmentation.merge import (
+    SUPPORT,
+    boundary_measures,
+    boundary_probability,
+    merge_parts,
+    merge_tree,
+    opposed_faces,
+)
 from modalparts.segmentation.thickness import local_thickness
 from modalparts.shape import mesh_edges
 
@@ -21,7 +28,7 @@ def _setup(p, f):
     e = mesh_edges(f)
     n = crease_normals(p, e, f, None)
     t = local_thickness(p, n, e)
-    bm = boundary_measures(p, e, edge_capacities(p, n, e, thickness=t), t)
+    bm = boundary_measures(p, e, edge_capacities(p, n, e, thickness=t), t, n)
     return ops, U, bm
 
 
@@ -41,12 +48,12 @@ def halved_chain():
 
 def test_the_probability_falls_with_a_flat_cut_and_an_even_bend():
     # crease 1 (flat), no thickness change, the union bends all along: no boundary
-    assert boundary_probability(np.array([[1.0, 0.0, 0.9]]))[0] < 0.2
+    assert boundary_probability(np.array([[1.0, 0.0, 0.9, 0.0]]))[0] < 0.2
     # a concave crease and a bend gathered at it: a boundary
-    assert boundary_probability(np.array([[0.3, 0.3, 0.3]]))[0] > 0.8
-    x = np.array([[0.5, 0.1, 0.5]])
-    # flatter cut: less likely; thicker change: more; a more even bend: less
-    for k, expected in ((0, -1.0), (1, 1.0), (2, -1.0)):
+    assert boundary_probability(np.array([[0.3, 0.3, 0.3, 0.0]]))[0] > 0.8
+    x = np.array([[0.5, 0.1, 0.5, 0.0]])
+    # flatter cut: less likely; thicker change: more; a more even bend: less; faces more opposed: less
+    for k, expected in ((0, -1.0), (1, 1.0), (2, -1.0), (3, -1.0)):
         y = x.copy()
         y[0, k] += 0.1
         assert np.sign(boundary_probability(y) - boundary_probability(x))[0] == expected == np.sign(SUPPORT[k])
@@ -98,3 +105,24 @@ def test_the_tree_holds_every_merge(halved_chain):
     for n in nodes:
         if n["children"]:
             assert n["size"] == sum(nodes[c]["size"] for c in n["children"]) or n["parent"] is None
+
+
+def _measures(p, f):
+    e = mesh_edges(f)
+    n = crease_normals(p, e, f, None)
+    t = local_thickness(p, n, e)
+    return boundary_measures(p, e, edge_capacities(p, n, e, thickness=t), t, n)
+
+
+def test_opposed_faces_tell_a_plate_s_two_sides_from_a_limb():
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=4)
+    p, f = sphere.vertices * [1.0, 0.7, 0.12], sphere.faces  # a flat plate
+    bm = _measures(p, f)
+    sides = (p[:, 2] > 0).astype(np.int64)  # its front and its back
+    assert opposed_faces(bm, sides, np.array([[0, 1]]))[0] > 0.6
+    patches = np.where(p[:, 2] > 0, (p[:, 0] > 0).astype(np.int64), 2)  # two patches of its front
+    assert opposed_faces(bm, patches, np.array([[0, 1]]))[0] < -0.3
+    p, f, seg = capsule_chain(2)  # two segments of a tube, cut at their joint
+    assert abs(opposed_faces(_measures(p, f), seg, np.array([[0, 1]]))[0]) < 0.2

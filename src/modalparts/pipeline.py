@@ -611,8 +611,8 @@ def _support_parts(st: _Stage, cl, params: dict):
     cost = edge_capacities(P, cut["normals"], cut["edges"], thickness=cut["thickness"])
     n_leaves = int(labels.max()) + 1
     leaf_sizes = np.bincount(labels[labels >= 0], minlength=n_leaves)
-    labels, merges = merge_parts(st.ops, P, st.modes.vectors, labels,
-                                 boundary_measures(P, cut["edges"], cost, cut["thickness"]), n_parts=params["n_parts"])
+    bm = boundary_measures(P, cut["edges"], cost, cut["thickness"], cut["normals"])
+    labels, merges = merge_parts(st.ops, P, st.modes.vectors, labels, bm, n_parts=params["n_parts"])
     if params["creases"] and merges and labels.max() > 0:
         snapped = st.small_merged(snap_to_creases(P, labels, **cut))
         if snapped.max() == labels.max():  # a part emptied by the re-cut keeps its old boundary

@@ -3,7 +3,7 @@
 The automatic count. Sec. 5 over-segments the shape into more parts than it
 has (`OVERSEGMENT`), Sec. 6.2 and the crease cuts place every boundary, and
 then adjacent parts are merged, one pair at a time, while some boundary is
-more likely no part boundary than one. Three measures of a boundary between
+more likely no part boundary than one. Four measures of a boundary between
 parts i and j say how likely it is a part boundary; each is free of the
 shape's scale and of its sampling:
 
@@ -16,7 +16,10 @@ shape's scale and of its sampling:
 - *participation* of the union's softest field that is not rigid on it
   (Eq. 13, :func:`modalparts.segmentation.hierarchy.softest_participation`): near 1 when it
   bends the union all along, no joint between the two; low when its
-  deformation gathers at a joint.
+  deformation gathers at a joint;
+- *opposed faces* (:func:`opposed_faces`): near 1 when the two parts are the
+  two faces of a flat body (its front and back, which bend apart in its low
+  modes but no one cuts), near 0 for a limb and its body.
 
 ``P(boundary) = 1 / (1 + exp(-(w . x + b)))`` with the weights `SUPPORT`,
 fitted by logistic regression on the boundaries of the odd ids of
@@ -37,15 +40,15 @@ from .hierarchy import softest_participation
 from .local_modes import part_forms
 
 __all__ = ["OVERSEGMENT", "SUPPORT", "BoundaryMeasures", "boundary_measures", "boundary_probability", "join_parts",
-           "merge_parts", "merge_tree"]
+           "merge_parts", "merge_tree", "opposed_faces"]
 
 log = logging.getLogger(__name__)
 
 #: the parts of the over-segmentation that the merge starts from
 OVERSEGMENT = 14
 
-#: (crease, thickness change, participation) weights and the intercept of P(boundary)
-SUPPORT = (-5.62, 0.77, -8.33, 9.91)
+#: (crease, thickness change, participation, opposed) weights and the intercept of P(boundary)
+SUPPORT = (-5.62, 0.77, -8.33, -1.5, 9.91)
 
 
 @dataclass(frozen=True)
@@ -58,29 +61,52 @@ class BoundaryMeasures:
     cost: np.ndarray  # (E,) edge_capacities with the thickness
     length: np.ndarray  # (E,) edge length over the thickness there
     log_thickness: np.ndarray  # (n,)
+    area: np.ndarray  # (n,) each point's share of the surface
+    vector_area: np.ndarray  # (n, 3) that share times its outward normal
 
 
 def boundary_measures(points: np.ndarray, edges: np.ndarray, cost: np.ndarray,
-                      thickness: np.ndarray) -> BoundaryMeasures:
-    """The per-edge and per-point inputs of the crease and thickness measures.
+                      thickness: np.ndarray, normals: np.ndarray | None = None) -> BoundaryMeasures:
+    """The per-edge and per-point inputs of the crease, thickness and facing measures.
 
     `cost` is :func:`modalparts.segmentation.creases.edge_capacities` of `edges` with
-    `thickness` (so the crease measure reads the same cuts the creases stage makes)."""
+    `thickness` (so the crease measure reads the same cuts the creases stage makes);
+    `normals` ``(n, 3)`` oriented outwards (without them the facing measures read 0). A
+    point's area is the square of its mean edge length."""
     edges = np.asarray(edges, np.int64).reshape(-1, 2)
     t = np.asarray(thickness, np.float64)
-    length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
-    length = length / np.sqrt(t[edges[:, 0]] * t[edges[:, 1]])
-    return BoundaryMeasures(edges, np.asarray(cost, np.float64), length, np.log(t))
+    L = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    n = len(points)
+    deg = np.bincount(edges.ravel(), minlength=n)
+    area = (np.bincount(edges.ravel(), weights=np.repeat(L, 2), minlength=n) / np.maximum(deg, 1)) ** 2
+    va = np.zeros((n, 3)) if normals is None else area[:, None] * np.asarray(normals, np.float64)
+    return BoundaryMeasures(edges, np.asarray(cost, np.float64), L / np.sqrt(t[edges[:, 0]] * t[edges[:, 1]]),
+                            np.log(t), area, va)
 
 
 def boundary_probability(x: np.ndarray, weights=SUPPORT) -> np.ndarray:
-    """P(boundary) of the measures `x` ``(P, 3)`` (crease, thickness change, participation)."""
-    w = np.asarray(weights[:3], np.float64)
-    return 1.0 / (1.0 + np.exp(-(np.asarray(x, np.float64) @ w + weights[3])))
+    """P(boundary) of the measures `x` ``(P, d)`` (crease, thickness change, participation, ...)."""
+    d = len(weights) - 1
+    w = np.asarray(weights[:d], np.float64)
+    return 1.0 / (1.0 + np.exp(-(np.asarray(x, np.float64)[:, :d] @ w + weights[d])))
+
+
+def opposed_faces(bm: BoundaryMeasures, labels: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """How much parts i and j face away from each other, per pair ``(P,)``:
+    ``-a_i . a_j / (|A_i| |A_j|)``, with ``a`` a part's vector area (the sum of its
+    points' area times outward normal) and ``|A|`` its area. Near 1 for the two faces of a
+    flat plate, near 0 for a limb and its body (a limb's vector area is only the small one
+    of its cut), negative for two patches facing the same way."""
+    J = int(labels.max()) + 1
+    ok = labels >= 0
+    area = np.bincount(labels[ok], weights=bm.area[ok], minlength=J)
+    va = np.stack([np.bincount(labels[ok], weights=bm.vector_area[ok, c], minlength=J) for c in range(3)], axis=1)
+    i, j = pairs[:, 0], pairs[:, 1]
+    return -np.einsum("ij,ij->i", va[i], va[j]) / np.maximum(area[i] * area[j], 1e-300)
 
 
 def _pair_measures(bm: BoundaryMeasures, labels: np.ndarray, ops, points, U, A, S, cache: dict):
-    """The adjacent pairs ``(P, 2)`` of `labels` and their measures ``(P, 3)``; a
+    """The adjacent pairs ``(P, 2)`` of `labels` and their measures ``(P, 4)``; a
     pair's measures are kept in `cache` under the two parts' contents."""
     e = bm.edges
     J = int(labels.max()) + 1
@@ -94,7 +120,8 @@ def _pair_measures(bm: BoundaryMeasures, labels: np.ndarray, ops, points, U, A, 
     sorted_labels = labels[order]
     start = np.searchsorted(sorted_labels, np.arange(J + 1))
     median = np.array([np.median(bm.log_thickness[order[start[k]:start[k + 1]]]) for k in range(J)])
-    x = np.empty((len(pairs), 3))
+    x = np.empty((len(pairs), 4))
+    x[:, 3] = opposed_faces(bm, labels, pairs)
     for q, (i, j) in enumerate(pairs.tolist()):
         # a part is known by its first point and its size (labels move, contents do not)
         key = (int(order[start[i]]), int(start[i + 1] - start[i]), int(order[start[j]]), int(start[j + 1] - start[j]))
@@ -102,7 +129,7 @@ def _pair_measures(bm: BoundaryMeasures, labels: np.ndarray, ops, points, U, A, 
             share = softest_participation(ops, points, U, (labels == i) | (labels == j), A[i] + A[j], S[i] + S[j],
                                           n_fields=8)
             cache[key] = 1.0 if share is None else share
-        x[q] = (crease[q], abs(median[i] - median[j]), cache[key])
+        x[q, :3] = (crease[q], abs(median[i] - median[j]), cache[key])
     return pairs, x
 
 
@@ -121,7 +148,7 @@ def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: 
         Merge until this many parts are left; None: while some pair's
         P(boundary) is below 0.5.
     forms : ((J, K, K), (J, K, K)) or None   the parts' reduced matrices, if known
-    weights : (4,) the model of :func:`boundary_probability`
+    weights : (5,) the model of :func:`boundary_probability`
     cache : dict or None   the unions' participations, kept across calls on the same start
 
     Returns
@@ -147,8 +174,8 @@ def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: 
                 log.debug("merge: stops; the pairs left: %s", "; ".join(left))
             break
         i, j = (int(v) for v in pairs[k])
-        log.debug("merge: parts %d and %d (crease %.2f, thickness change %.2f, participation %.2f): P %.2f",
-                  i, j, *x[k], p[k])
+        log.debug("merge: parts %d and %d (crease %.2f, thickness change %.2f, participation %.2f, "
+                  "opposed %.2f): P %.2f", i, j, *x[k], p[k])
         merges.append((i, j, float(p[k])))
         labels, A, S = join_parts(labels, A, S, i, j)
     return labels, merges
