@@ -98,16 +98,13 @@ N_EXTRA = 6
 
 def extra_measures(bm, labels, points, pairs):
     """Raw quantities of each pair for candidate measures: crossing edges, their length,
-    the two parts' point counts and areas (squared mean incident edge length per point)."""
+    the two parts' point counts and areas (`bm.area`: squared mean incident edge length per point)."""
     e = bm.edges
     L = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
-    n = len(points)
-    deg = np.bincount(e.ravel(), minlength=n)
-    m = np.bincount(e.ravel(), weights=np.repeat(L, 2), minlength=n) / np.maximum(deg, 1)
     J = int(labels.max()) + 1
     ok = labels >= 0
     cnt = np.bincount(labels[ok], minlength=J)
-    area = np.bincount(labels[ok], weights=m[ok] ** 2, minlength=J)
+    area = np.bincount(labels[ok], weights=bm.area[ok], minlength=J)
     a, b = labels[e[:, 0]], labels[e[:, 1]]
     cross = (a != b) & (a >= 0) & (b >= 0)
     lo, hi = np.minimum(a[cross], b[cross]), np.maximum(a[cross], b[cross])

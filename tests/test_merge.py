@@ -21,15 +21,18 @@ from modalparts.shape import mesh_edges
 from shapes import capsule_chain
 
 
+def _measures(p, f):
+    e = mesh_edges(f)
+    n = crease_normals(p, e, f, None)
+    t = local_thickness(p, n, e)
+    return boundary_measures(p, e, edge_capacities(p, n, e, thickness=t), t, n)
+
+
 def _setup(p, f):
     W = neighborhood(p, f)
     ops = arap_operators(p, W)
     U = compute_modes(arap_hessian(p, W, ops=ops), 40, points=p).vectors
-    e = mesh_edges(f)
-    n = crease_normals(p, e, f, None)
-    t = local_thickness(p, n, e)
-    bm = boundary_measures(p, e, edge_capacities(p, n, e, thickness=t), t, n)
-    return ops, U, bm
+    return ops, U, _measures(p, f)
 
 
 @pytest.fixture(scope="module")
@@ -105,13 +108,6 @@ def test_the_tree_holds_every_merge(halved_chain):
     for n in nodes:
         if n["children"]:
             assert n["size"] == sum(nodes[c]["size"] for c in n["children"]) or n["parent"] is None
-
-
-def _measures(p, f):
-    e = mesh_edges(f)
-    n = crease_normals(p, e, f, None)
-    t = local_thickness(p, n, e)
-    return boundary_measures(p, e, edge_capacities(p, n, e, thickness=t), t, n)
 
 
 def test_opposed_faces_tell_a_plate_s_two_sides_from_a_limb():

@@ -177,11 +177,12 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
     skel = skeleton(points, labels, weights, sup.kernel, W, bonds=bonds)
     if len(bonds if bonds is not None else ()):  # some part holds a limb root
         skel = dataclasses.replace(skel, parts=part_of)
+    t2 = time.perf_counter()
     if thickness is not None:
         weights = neck_blend(weights, labels, skel.parents, W, thickness, float(np.linalg.norm(ops.d, axis=1).mean()))
     if timings is not None:
-        timings["weights"] = t1 - t
-        timings["skeleton"] = time.perf_counter() - t1
+        timings["weights"] = (t1 - t) + (time.perf_counter() - t2)
+        timings["skeleton"] = t2 - t1
     return weights, skel
 
 

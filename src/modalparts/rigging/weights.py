@@ -40,6 +40,7 @@ from ..analysis.energy import ArapOperators
 from ..analysis.rigid_fit import fit_data, fit_parts
 from ..segmentation.boundary import Supports
 from ..segmentation.local_modes import local_fields, part_forms
+from .skinning import _breadth_first
 
 __all__ = ["association_weights", "heat_diffuse", "neck_blend", "simplex_least_squares", "smooth_weights"]
 
@@ -234,7 +235,8 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
     W = np.asarray(weights, np.float64)
     parents = np.asarray(parents, np.int64)
     J = W.shape[1]
-    order = _top_down(parents)
+    roots = tuple(np.flatnonzero(parents < 0).tolist())
+    order = _breadth_first(roots, [np.flatnonzero(parents == j).tolist() for j in range(J)])
     S = W.copy()
     for j in order[::-1]:  # children before parents: each column becomes its subtree's weight
         if parents[j] >= 0:
@@ -255,17 +257,6 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
             out[:, parents[j]] -= S[:, j]
     out[out < MIN_WEIGHT] = 0.0  # the diffusion's far tails: a point away from the joint keeps its bones alone
     return out / np.maximum(out.sum(axis=1, keepdims=True), 1e-300)
-
-
-def _top_down(parents: np.ndarray) -> np.ndarray:
-    """The joints ordered parents before children (roots first)."""
-    depth = np.zeros(len(parents), np.int64)
-    for j in range(len(parents)):
-        k = j
-        while parents[k] >= 0:
-            depth[j] += 1
-            k = parents[k]
-    return np.argsort(depth, kind="stable")
 
 
 def _neck_widths(labels: np.ndarray, parents: np.ndarray, graph: sp.spmatrix, widths: np.ndarray) -> np.ndarray:

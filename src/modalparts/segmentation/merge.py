@@ -85,10 +85,9 @@ def boundary_measures(points: np.ndarray, edges: np.ndarray, cost: np.ndarray,
 
 
 def boundary_probability(x: np.ndarray, weights=SUPPORT) -> np.ndarray:
-    """P(boundary) of the measures `x` ``(P, d)`` (crease, thickness change, participation, ...)."""
-    d = len(weights) - 1
-    w = np.asarray(weights[:d], np.float64)
-    return 1.0 / (1.0 + np.exp(-(np.asarray(x, np.float64)[:, :d] @ w + weights[d])))
+    """P(boundary) of the measures `x` ``(P, 4)`` (crease, thickness change, participation, opposed faces)."""
+    w = np.asarray(weights[:-1], np.float64)
+    return 1.0 / (1.0 + np.exp(-(np.asarray(x, np.float64) @ w + weights[-1])))
 
 
 def opposed_faces(bm: BoundaryMeasures, labels: np.ndarray, pairs: np.ndarray) -> np.ndarray:
