@@ -50,3 +50,36 @@ def test_a_curve_without_a_knee_keeps_the_first_count():
     assert choose_count(counts, e, min_knee=-np.inf)[0] == 4
     # counts that start at 3 (three pieces): the first count, one part each
     assert choose_count(counts + 2, e)[0] == 3
+
+
+def _tube(length=2.0, radius=0.25, step=0.02, around=24):
+    """Points on a cylinder's side along z and their ring-and-axis graph with edge lengths."""
+    import scipy.sparse as sp
+
+    z = np.arange(0.0, length + 1e-9, step)
+    a = np.linspace(0.0, 2 * np.pi, around, endpoint=False)
+    p = np.stack(np.broadcast_arrays(radius * np.cos(a)[None], radius * np.sin(a)[None], z[:, None]), -1)
+    idx = np.arange(p.shape[0] * around).reshape(p.shape[0], around)
+    pairs = np.concatenate([np.column_stack([idx.ravel(), np.roll(idx, -1, axis=1).ravel()]),
+                            np.column_stack([idx[:-1].ravel(), idx[1:].ravel()])])
+    p = p.reshape(-1, 3)
+    d = np.linalg.norm(p[pairs[:, 0]] - p[pairs[:, 1]], axis=1)
+    g = sp.coo_matrix((d, (pairs[:, 0], pairs[:, 1])), shape=(len(p), len(p)))
+    return p, (g + g.T).tocsr()
+
+
+def test_a_sliver_at_a_neck_goes_and_a_short_tip_stays():
+    """A ring two rows wide between two parts has no inside and joins a neighbour; a tip
+    about its own radius long stays; the same at a thousand times the size."""
+    from modalparts.segmentation.clustering import merge_slivers
+
+    p, g = _tube()
+    z = p[:, 2]
+    labels = np.select([z < 1.0, z < 1.03, z < 1.75], [0, 1, 2], 3)  # 1: the sliver; 3: a tip 0.25 long
+    thickness = np.full(len(p), 0.25)
+    for scale in (1.0, 1000.0):
+        out = merge_slivers(labels, g * scale, thickness * scale)
+        assert out.max() + 1 == 3
+        assert len(np.unique(out[labels == 1])) == 1 and out[labels == 1][0] in (out[labels == 0][0],
+                                                                                 out[labels == 2][0])
+        assert len({out[labels == 0][0], out[labels == 2][0], out[labels == 3][0]}) == 3

@@ -11,6 +11,7 @@ from modalparts.segmentation.merge import (
     SUPPORT,
     boundary_measures,
     boundary_probability,
+    medoid,
     merge_parts,
     merge_tree,
     opposed_faces,
@@ -122,3 +123,16 @@ def test_opposed_faces_tell_a_plate_s_two_sides_from_a_limb():
     assert opposed_faces(bm, patches, np.array([[0, 1]]))[0] < -0.3
     p, f, seg = capsule_chain(2)  # two segments of a tube, cut at their joint
     assert abs(opposed_faces(_measures(p, f), seg, np.array([[0, 1]]))[0]) < 0.2
+
+
+def test_the_medoid_is_the_labeling_the_others_agree_with():
+    """Of three merges, two that agree outvote one that cut elsewhere, whatever the ids and
+    the order; of two, the first is kept."""
+    base = np.repeat([0, 1, 2], 10)
+    shifted = base.copy()
+    shifted[8:10] = 1  # a boundary two points off
+    elsewhere = np.repeat([0, 1], 15)  # one boundary fewer, the other one moved
+    assert medoid([elsewhere, base, shifted]) in (1, 2)
+    assert medoid([elsewhere, 5 - base, shifted]) in (1, 2)  # ids do not matter
+    assert medoid([base, shifted, elsewhere]) == medoid([base, 7 + shifted, elsewhere])
+    assert medoid([shifted, base]) == 0 and medoid([base]) == 0

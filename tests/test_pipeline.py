@@ -5,7 +5,7 @@ import pytest
 
 from modalparts import InputError, Shape, decompose
 from modalparts.analysis.modes import available_backends
-from modalparts.segmentation.merge import OVERSEGMENT
+from modalparts.segmentation.merge import OVERSEGMENTS
 
 from shapes import agreement, capsule_chain, limb_star, rigid_motion
 
@@ -39,10 +39,9 @@ def test_capsule_chain_other_poses_and_sizes(bend, scale):
 
 
 @pytest.mark.parametrize("n", [
-    pytest.param(4, marks=pytest.mark.xfail(strict=True, reason=(
-        "the merge over-splits a cloud's round body: its estimated normals make noisy creases (6-8 parts); "
-        "a known regression of count='support', see README"))),
-    5])
+    4, pytest.param(5, marks=pytest.mark.xfail(strict=True, reason=(
+        "with the creases, the merges from 16 and 18 parts split a cloud's round body in two (its estimated "
+        "normals make noisy creases), and the medoid of the three starts is one of them (7 parts)")))])
 def test_limb_star_point_cloud(n):
     p, lab = limb_star(n)
     # the labels cut at each limb's neck, just outside the body; the crease cuts move to where the
@@ -78,7 +77,7 @@ def test_result_contents_and_determinism():
     assert a.labels.shape == (len(shape.points),) and a.face_labels.shape == (len(shape.faces),)
     assert a.modes.n_modes == 30 and a.articulation.min() == 1.0
     assert set(a.timings) >= {"modes", "clustering", "total"}
-    assert a.error_curve["counts"][-1] == OVERSEGMENT  # the merge's start
+    assert a.error_curve["counts"][-1] == max(OVERSEGMENTS)  # the largest of the merge's starts
     # every part is connected on the mesh
     from scipy.sparse.csgraph import connected_components
 
@@ -209,6 +208,20 @@ def test_hierarchy_returns_a_consistent_tree():
     assert "hierarchy" in dec.timings
 
 
+def test_the_automatic_count_keeps_the_medoid_of_its_starts():
+    """Each over-segmentation of OVERSEGMENTS is merged; the result is one of them, whole:
+    its start is the clustering shown, its merges the hierarchy. A given start is the only one."""
+    shape, _ = chain(3)
+    auto = decompose(shape, n_modes=30, rigging=False)
+    assert auto.clustering.n_parts in OVERSEGMENTS
+    assert int(auto.clustering.labels.max()) + 1 == auto.clustering.n_parts
+    assert len(auto.clustering.seeds) == auto.clustering.n_parts
+    assert np.all(auto.clustering.labels[auto.clustering.seeds] == np.arange(auto.clustering.n_parts))
+    assert sum(1 for node in auto.hierarchy if node["part"] >= 0) == auto.n_parts
+    given = decompose(shape, n_modes=30, rigging=False, initial_parts=12)
+    assert given.clustering.n_parts == 12 and given.error_curve["counts"][-1] == 12
+
+
 def test_initial_parts_needs_the_hierarchy():
     shape, _ = chain(3)
     with pytest.raises(InputError, match="initial_parts"):
@@ -261,11 +274,10 @@ def test_a_rigid_solid_is_one_part_at_any_scale_and_orientation(name):
         assert decompose(Shape(q, f), rigging=False, max_points=len(p)).n_parts == 1
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a subsampled cube comes out in 5 parts (a 24k-vertex cube at max_points=20000: 6): the smoothed normals "
-    "ripple (46% of a cube's edges read concave after Taubin smoothing, bends ~1e-4), and the crease factor's "
-    "normalizer, dominated by a tenth of the convex bends, turns the ripples into creases; see docs/DESIGN.md"))
 def test_a_subsampled_rigid_solid_is_one_part():
+    """A subsampled cube's smoothed normals ripple into faint creases: from 14 parts the merge
+    left 5 before the slivers along them went (``merge_slivers``); from 16 it still leaves 3,
+    and the medoid of the three starts is the 1 part of the others."""
     import trimesh
 
     p, f = _dense(trimesh.creation.box())

@@ -22,18 +22,18 @@ from .analysis.articulation import articulation, group_end, weighted_rigidity
 from .analysis.energy import arap_hessian, arap_operators
 from .analysis.modes import compute_modes
 from .analysis.neighborhood import KINDS, neighborhood
-from .analysis.rigid_fit import fit_data, fit_parts, local_errors
+from .analysis.rigid_fit import assigned_errors, fit_data, fit_parts, local_errors
 from .errors import InputError, check_int
 from .result import Decomposition
 from .rigging.roots import limb_roots, root_bonds
 from .rigging.skeleton import Skeleton, skeleton
 from .rigging.weights import association_weights, neck_blend
 from .segmentation.boundary import Supports, kernels_and_supports, optimize_boundaries
-from .segmentation.clustering import Clustering, cluster, merge_small_parts
+from .segmentation.clustering import Clustering, cluster, merge_slivers, merge_small_parts
 from .segmentation.creases import crease_normals, edge_capacities, snap_to_creases
 from .segmentation.hierarchy import hierarchical_refinement, refine_part, relabel_leaves, settle_count
 from .segmentation.local_modes import part_forms, update_forms
-from .segmentation.merge import OVERSEGMENT, boundary_measures, merge_parts, merge_tree
+from .segmentation.merge import OVERSEGMENT, OVERSEGMENTS, as_merges, boundary_measures, medoid, merge_parts, merge_tree
 from .segmentation.thickness import local_thickness
 from .shape import Prepared, Shape, as_shape, mesh_edges, pieces, prepare, vertex_normals
 
@@ -203,8 +203,9 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
         split to it (``"knee"``); a later stage that empties a part, or pieces that cannot merge,
         leave it short or above (logged).
     initial_parts : int or None, default=None
-        Sec. 5's count: the over-segmentation the merge starts from (``"support"``, default
-        :data:`modalparts.segmentation.merge.OVERSEGMENT`), or the hierarchy's start (``"knee"``).
+        Sec. 5's count: the over-segmentation the merge starts from (``"support"``; default: each
+        of :data:`modalparts.segmentation.merge.OVERSEGMENTS`, their merges' medoid kept), or the
+        hierarchy's start (``"knee"``).
     max_parts : int, default=20   largest count the knee is looked for among (``"knee"``)
     neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"
     radius : float or None   ball radius of ``"radius"`` (default: from the point spacing)
@@ -330,7 +331,7 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
     log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
     stage = _Stage(shape, prep, W, ops, modes, a, nc, data, lengths, timings)
     parts = _support_parts if params["count"] == "support" else _knee_parts
-    point_labels, boundary, tree, forms, forms_labels = parts(stage, cl, params)
+    point_labels, boundary, tree, forms, forms_labels, cl = parts(stage, cl, params)
     point_labels = _labelled(prep.points, point_labels)
     skin = skel = None
     if params["rigging"]:
@@ -374,9 +375,13 @@ def _initial_count(modes, params: dict) -> int | None:
     """Sec. 5's part count: the over-segmentation the merge starts from (``count="support"``, every
     piece of the file over-segmented as it would be alone), else `initial_parts` or `n_parts`."""
     if params["count"] == "support":
-        return params.get("initial_parts") or max(OVERSEGMENT * max(int(modes.n_components), 1),
-                                                  params["n_parts"] or 0)
+        return params.get("initial_parts") or _oversegment(max(OVERSEGMENTS), int(modes.n_components), params)
     return params["n_parts"] if params.get("initial_parts") is None else params["initial_parts"]
+
+
+def _oversegment(count: int, n_comp: int, params: dict) -> int:
+    """An over-segmentation's part count: `count` per piece of the Hessian, at least `n_parts`."""
+    return max(count * max(n_comp, 1), params["n_parts"] or 0)
 
 
 def _rig_stage(st: _Stage, point_labels: np.ndarray, forms, forms_labels) -> tuple[np.ndarray, Skeleton]:
@@ -591,42 +596,90 @@ class _Stage:
 
 
 def _support_parts(st: _Stage, cl, params: dict):
-    """The automatic count by merging (:mod:`modalparts.segmentation.merge`): Sec. 6.2 on the
-    over-segmentation `cl`, its boundaries onto the creases, the merge, the
-    creases once more. Returns what :func:`_after_modes` needs:
-    ``(labels, boundary, tree, forms, forms_labels)``."""
+    """The automatic count by merging (:mod:`modalparts.segmentation.merge`): every
+    over-segmentation of :func:`_starts` merged on its own (:func:`_merged`), their medoid
+    kept (:func:`modalparts.segmentation.merge.medoid`). Returns what :func:`_after_modes`
+    needs: ``(labels, boundary, tree, forms, forms_labels, clustering)``, the clustering with
+    the kept start's labels."""
+    P = st.prep.points
+    cut = st.crease_cut()
+    cost = edge_capacities(P, cut["normals"], cut["edges"], thickness=cut["thickness"])
+    bm = boundary_measures(P, cut["edges"], cost, cut["thickness"], cut["normals"])
+    starts = _starts(cl, int(st.modes.n_components), params)
+    runs = [_merged(st, start, bm, params) for _, start in starts]
+    k = medoid([r[0] for r in runs]) if len(runs) > 1 else 0
+    labels, boundary, merges, leaf_sizes = runs[k]
+    count, start = starts[k]
+    if len(runs) > 1:
+        log.info("merge: from %s parts into %s; the medoid, from %d, kept",
+                 ", ".join(str(c) for c, _ in starts), ", ".join(str(int(r[0].max()) + 1) for r in runs), count)
+    if count != cl.n_parts:
+        cl = _clustering_at(st.data, cl, count, start)
+    return labels, boundary, merge_tree(len(leaf_sizes), merges, leaf_sizes, labels), None, None, cl
+
+
+def _starts(cl, n_comp: int, params: dict) -> list:
+    """The over-segmentations the merge starts from, ``[(count, (n,) labels)]``: the
+    clustering's `initial_parts` when given, else its sweep's counts of
+    :data:`~modalparts.segmentation.merge.OVERSEGMENTS` (each times the pieces of the Hessian,
+    at least `n_parts`) that it reached."""
+    if params.get("initial_parts") is not None or not cl.candidates:
+        return [(cl.n_parts, cl.labels)]
+    counts = sorted({_oversegment(c, n_comp, params) for c in OVERSEGMENTS})
+    starts = [(c, cl.labels if c == cl.n_parts else cl.candidates[c]) for c in counts if c in cl.candidates]
+    return starts or [(cl.n_parts, cl.labels)]
+
+
+def _clustering_at(data, cl, count: int, labels: np.ndarray):
+    """`cl` with the sweep's parts at `count` (`labels`): their errors against their own part
+    and as seeds the point each part fits best."""
+    errors = assigned_errors(data, fit_parts(data, labels, count), labels)
+    order = np.lexsort((errors, labels))
+    first = np.r_[True, labels[order][1:] != labels[order][:-1]]
+    seeds = order[first & (labels[order] >= 0)]
+    return dataclasses.replace(cl, labels=labels, n_parts=int(count), seeds=seeds, errors=errors)
+
+
+def _merged(st: _Stage, labels: np.ndarray, bm, params: dict):
+    """One start merged: Sec. 6.2 on the over-segmentation `labels`, its boundaries onto the
+    creases, the merge, the creases once more, parts without an inside given to a neighbour
+    (:func:`~modalparts.segmentation.clustering.merge_slivers`). Returns ``(labels, boundary, merges,
+    leaf_sizes)``; seconds added to ``timings["boundary"]``, ``["creases"]`` and ``["hierarchy"]``."""
     P, timings = st.prep.points, st.timings
-    labels, boundary = cl.labels, None
-    if params["refine"] and cl.n_parts > 1:
-        t = time.perf_counter()
+    boundary = None
+    t = time.perf_counter()
+    if params["refine"] and labels.max() > 0:
         labels, sup, groups = st.optimize(labels)
         boundary = {"supports": sup, "groups": groups}
-        timings["boundary"] = time.perf_counter() - t
     labels = st.small_merged(labels)
-    t = time.perf_counter()
+    t1 = time.perf_counter()
     cut = st.crease_cut()
     if params["creases"] and labels.max() > 0:
         labels = st.small_merged(snap_to_creases(P, labels, **cut))
-    timings["creases"] = time.perf_counter() - t
-    t = time.perf_counter()
-    cost = edge_capacities(P, cut["normals"], cut["edges"], thickness=cut["thickness"])
+    t2 = time.perf_counter()
     n_leaves = int(labels.max()) + 1
     leaf_sizes = np.bincount(labels[labels >= 0], minlength=n_leaves)
-    bm = boundary_measures(P, cut["edges"], cost, cut["thickness"], cut["normals"])
     labels, merges = merge_parts(st.ops, P, st.modes.vectors, labels, bm, n_parts=params["n_parts"])
     if params["creases"] and merges and labels.max() > 0:
         snapped = st.small_merged(snap_to_creases(P, labels, **cut))
         if snapped.max() == labels.max():  # a part emptied by the re-cut keeps its old boundary
             labels = snapped
-    timings["hierarchy"] = time.perf_counter() - t
-    log.info("merge: %d parts into %d, %.2f s", n_leaves, int(labels.max()) + 1, timings["hierarchy"])
-    return labels, boundary, merge_tree(n_leaves, merges, leaf_sizes, labels), None, None
+    # slivers left at necks go, unless the count is the user's
+    slim = labels if params["n_parts"] is not None else merge_slivers(labels, st.lengths, cut["thickness"])
+    if slim.max() < labels.max():
+        labels, more = as_merges(labels, slim)
+        merges = merges + more
+    t3 = time.perf_counter()
+    for key, dt in (("boundary", t1 - t), ("creases", t2 - t1), ("hierarchy", t3 - t2)):
+        timings[key] = timings.get(key, 0.0) + dt
+    log.info("merge: %d parts into %d, %.2f s", n_leaves, int(labels.max()) + 1, t3 - t2)
+    return labels, boundary, merges, leaf_sizes
 
 
 def _knee_parts(st: _Stage, cl, params: dict):
     """The paper's count: Sec. 5's knee (`cl`), Sec. 6.2, the hierarchy of Sec. 6.3
     with its stop rules, the user's count settled, the creases. Returns what
-    :func:`_after_modes` needs: ``(labels, boundary, tree, forms, forms_labels)``."""
+    :func:`_after_modes` needs: ``(labels, boundary, tree, forms, forms_labels, clustering)``."""
     n_parts, refine, hierarchy = params["n_parts"], params["refine"], params["hierarchy"]
     ops, U, P, W, nc, timings = st.ops, st.modes.vectors, st.prep.points, st.W, st.nc, st.timings
     point_labels, boundary = cl.labels, None
@@ -675,7 +728,7 @@ def _knee_parts(st: _Stage, cl, params: dict):
         log.info("creases: %d points moved, %.2f s", int(np.count_nonzero(before != point_labels)),
                  timings["creases"])
     tree = None if nodes is None else [n.as_dict() for n in nodes]
-    return point_labels, boundary, tree, forms, forms_labels
+    return point_labels, boundary, tree, forms, forms_labels, cl
 
 
 def _piece_state(state: dict, k: int) -> tuple[dict, np.ndarray]:

@@ -95,20 +95,67 @@ def merge_small_parts(labels: np.ndarray, graph: sp.spmatrix, min_size: int) -> 
     (or a rig) wants. A small part with no neighbour (a tiny separate piece)
     stays. Labels of -1 are left alone; the remaining ids keep their order.
     """
+    def small(lab, J):
+        size = np.bincount(lab[lab >= 0], minlength=J)
+        return (size > 0) & (size < min_size), size
+
+    return _give_away(labels, sp.csr_matrix(graph), small)
+
+
+def merge_slivers(labels: np.ndarray, lengths: sp.spmatrix, thickness: np.ndarray, *,
+                  depth: float = 0.5) -> np.ndarray:
+    """Give every part without an inside to the neighbouring part it shares most edges with,
+    then number the parts 0..J-1 (as :func:`merge_small_parts`).
+
+    A part has no inside when none of its points is farther from another part (along the
+    edges of `lengths` within it) than `depth` times its median `thickness` (the medial
+    radius): a sliver between two boundaries placed side by side at one neck, far shorter
+    than it is thick. A limb, a tip or a segment between two joints reaches several radii
+    from its cuts.
+    """
+    g = sp.csr_matrix(lengths)
+    rows, cols = _edge_list(g)
+    t = np.asarray(thickness, np.float64)
+
+    def shallow(lab, J):
+        ok = lab >= 0
+        same = ok[rows] & (lab[rows] == lab[cols])
+        border = np.zeros(len(lab), bool)
+        border[rows[ok[rows] & ok[cols] & ~same]] = True
+        inside = sp.csr_matrix((g.data[same], (rows[same], cols[same])), shape=g.shape)
+        far = np.zeros(len(lab))
+        if border.any():
+            far = csgraph.dijkstra(inside, directed=False, indices=np.flatnonzero(border), min_only=True)
+        far[~np.isfinite(far)] = np.inf  # a part alone (no border): all inside
+        size = np.bincount(lab[ok], minlength=J)
+        reach = np.full(J, -np.inf)
+        np.maximum.at(reach, lab[ok], far[ok])
+        order = np.argsort(lab[ok], kind="stable")
+        start = np.searchsorted(lab[ok][order], np.arange(J + 1))
+        tt = t[ok][order]
+        med = np.array([np.median(tt[start[j]:start[j + 1]]) if start[j + 1] > start[j] else 0.0 for j in range(J)])
+        return (size > 0) & (reach < depth * med), size
+
+    return _give_away(labels, g, shallow)
+
+
+def _give_away(labels: np.ndarray, graph: sp.csr_matrix, select) -> np.ndarray:
+    """The parts ``select(labels, J)`` marks (``((J,) bool, (J,) sizes)``) given, the smallest
+    first, to the neighbouring part they share most edges with, until none is marked; then the
+    parts numbered 0..J-1 in the order of their old ids. A marked part with no neighbour stays."""
     lab = np.asarray(labels, np.int64).copy()
-    rows, cols = _edge_list(sp.csr_matrix(graph))
+    rows, cols = _edge_list(graph)
     for _ in range(20):
         ok = lab >= 0
         J = int(lab.max()) + 1 if ok.any() else 0
-        size = np.bincount(lab[ok], minlength=J)
-        small = (size > 0) & (size < min_size)
+        small, size = select(lab, J)
         if not small.any():
             break
         e = (lab[rows] >= 0) & (lab[cols] >= 0) & (lab[rows] != lab[cols]) & small[np.maximum(lab[rows], 0)]
         if not e.any():
             break
         contact = sp.coo_matrix((np.ones(int(e.sum())), (lab[rows[e]], lab[cols[e]])), shape=(J, J)).tocsr()
-        # merge only the smallest small parts this round, so two small neighbours do not swap
+        # merge only the smallest marked parts this round, so two marked neighbours do not swap
         target = np.full(J, -1)
         for j in np.flatnonzero(small)[np.argsort(size[small], kind="stable")]:
             row = contact.getrow(j)

@@ -36,16 +36,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..evaluation.metrics import rand_distance
 from .hierarchy import softest_participation
 from .local_modes import part_forms
 
-__all__ = ["OVERSEGMENT", "SUPPORT", "BoundaryMeasures", "boundary_measures", "boundary_probability", "join_parts",
-           "merge_parts", "merge_tree", "opposed_faces"]
+__all__ = ["OVERSEGMENT", "OVERSEGMENTS", "SUPPORT", "BoundaryMeasures", "boundary_measures", "boundary_probability",
+           "join_parts", "as_merges", "medoid", "merge_parts", "merge_tree", "opposed_faces"]
 
 log = logging.getLogger(__name__)
 
-#: the parts of the over-segmentation that the merge starts from
-OVERSEGMENT = 14
+#: the part counts of the over-segmentations that the merge starts from, each merged on its own;
+#: the result is their medoid (:func:`medoid`; docs/DESIGN.md, "Several starts, their medoid kept")
+OVERSEGMENTS = (14, 16, 18)
+#: the smallest of them
+OVERSEGMENT = OVERSEGMENTS[0]
 
 #: (crease, thickness change, participation, opposed) weights and the intercept of P(boundary)
 SUPPORT = (-5.62, 0.77, -8.33, -1.5, 9.91)
@@ -190,6 +194,27 @@ def join_parts(labels: np.ndarray, A: np.ndarray, S: np.ndarray, i: int, j: int)
     return labels, np.delete(A, j, axis=0), np.delete(S, j, axis=0)
 
 
+def as_merges(labels: np.ndarray, coarser: np.ndarray):
+    """The merges, one pair at a time as :func:`merge_parts` lists them (``(i, j, None)``: no
+    P(boundary)), that turn `labels` into `coarser`, whose every part is a union of parts of
+    `labels`; returns ``(coarser numbered as those merges leave it, merges)``."""
+    labels = np.asarray(labels, np.int64)
+    J = int(labels.max()) + 1
+    cur = np.arange(J)
+    ok = labels >= 0
+    group = np.zeros(J, np.int64)
+    group[labels[ok]] = np.asarray(coarser)[ok]
+    merges = []
+    for g in np.unique(group):
+        ids = np.flatnonzero(group == g)
+        for other in ids[1:]:
+            i, j = int(cur[ids[0]]), int(cur[other])
+            merges.append((i, j, None))
+            cur[cur == j] = i
+            cur[cur > j] -= 1
+    return np.where(ok, cur[np.maximum(labels, 0)], -1), merges
+
+
 def merge_tree(n_leaves: int, merges: list, leaf_sizes, labels: np.ndarray) -> list[dict]:
     """The hierarchy of the merges, nodes in the fields of :class:`modalparts.segmentation.hierarchy.Node`
     (``id, parent, depth, kappa1, size, part, gain``) and ``children`` and ``p``
@@ -217,3 +242,28 @@ def merge_tree(n_leaves: int, merges: list, leaf_sizes, labels: np.ndarray) -> l
         for c in node["children"]:
             nodes[c]["depth"] = node["depth"] + 1
     return nodes
+
+
+def medoid(labelings: list) -> int:
+    """The index of the labeling nearest all the others: the least sum of 1 - Rand index
+    (:func:`modalparts.evaluation.metrics.rand_distance`) to them, the first on a tie.
+
+    The merges from several over-segmentations differ where one boundary's P(boundary) is
+    near 0.5; the medoid is the outcome most of them agree with, and it is one of them,
+    so its parts, boundaries and hierarchy are whole.
+
+    Parameters
+    ----------
+    labelings : list of (n,) int   labels of the same points
+
+    Examples
+    --------
+    >>> medoid([np.array([0, 0, 1, 1]), np.array([0, 0, 0, 1]), np.array([0, 0, 1, 1])])
+    0
+    """
+    m = len(labelings)
+    d = np.zeros((m, m))
+    for a in range(m):
+        for b in range(a + 1, m):
+            d[a, b] = d[b, a] = rand_distance(labelings[a], labelings[b])
+    return int(np.argmin(d.sum(axis=1)))
