@@ -52,6 +52,12 @@ def test_stiffness_file(tube_file, tmp_path):
     assert json.loads((out / "summary.json").read_text())["parameters"]["stiffness"] is True
 
 
+def test_quiet_after_the_command_too(tube_file, tmp_path, capsys):
+    assert main(["decompose", str(tube_file), "-o", str(tmp_path / "o"), "--modes", "20", "--parts", "2",
+                 "--no-preview", "--no-rig", "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+
+
 def test_default_output_folder_beside_input(tube_file, tmp_path):
     src = tmp_path / "x.obj"
     src.write_bytes(tube_file.read_bytes())

@@ -60,6 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_decompose_options(d)
     evaluate.add_parser(sub)
     add_batch_parser(sub)
+    for command in sub.choices.values():  # also after the command: `modalparts decompose x.ply -q`
+        command.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                             help="no progress on stderr")
+        command.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                             help="more detail on stderr")
     return parser
 
 
