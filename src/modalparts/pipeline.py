@@ -606,7 +606,9 @@ def _support_parts(st: _Stage, cl, params: dict):
     cost = edge_capacities(P, cut["normals"], cut["edges"], thickness=cut["thickness"])
     bm = boundary_measures(P, cut["edges"], cost, cut["thickness"], cut["normals"])
     starts = _starts(cl, int(st.modes.n_components), params)
-    runs = [_merged(st, start, bm, params) for _, start in starts]
+    # Sec. 6.2 on the first start only: the others merge from their Sec. 5 boundaries (moved onto
+    # the creases), which costs less and makes them differ more (docs/DESIGN.md, "Several starts")
+    runs = [_merged(st, start, bm, params, optimize=q == 0) for q, (_, start) in enumerate(starts)]
     k = medoid([r[0] for r in runs]) if len(runs) > 1 else 0
     labels, boundary, merges, leaf_sizes = runs[k]
     count, start = starts[k]
@@ -640,15 +642,17 @@ def _clustering_at(data, cl, count: int, labels: np.ndarray):
     return dataclasses.replace(cl, labels=labels, n_parts=int(count), seeds=seeds, errors=errors)
 
 
-def _merged(st: _Stage, labels: np.ndarray, bm, params: dict):
-    """One start merged: Sec. 6.2 on the over-segmentation `labels`, its boundaries onto the
-    creases, the merge, the creases once more, parts without an inside given to a neighbour
-    (:func:`~modalparts.segmentation.clustering.merge_slivers`). Returns ``(labels, boundary, merges,
-    leaf_sizes)``; seconds added to ``timings["boundary"]``, ``["creases"]`` and ``["hierarchy"]``."""
+def _merged(st: _Stage, labels: np.ndarray, bm, params: dict, *, optimize: bool = True):
+    """One start merged: Sec. 6.2 on the over-segmentation `labels` (with `optimize`; without,
+    the boundary returned is None), its boundaries onto the creases, the merge, the creases once
+    more, parts without an inside given to a neighbour
+    (:func:`~modalparts.segmentation.clustering.merge_slivers`). Returns ``(labels, boundary,
+    merges, leaf_sizes)``; seconds added to ``timings["boundary"]``, ``["creases"]`` and
+    ``["hierarchy"]``."""
     P, timings = st.prep.points, st.timings
     boundary = None
     t = time.perf_counter()
-    if params["refine"] and labels.max() > 0:
+    if params["refine"] and labels.max() > 0 and optimize:
         labels, sup, groups = st.optimize(labels)
         boundary = {"supports": sup, "groups": groups}
     labels = st.small_merged(labels)

@@ -123,10 +123,9 @@ def merge_slivers(labels: np.ndarray, lengths: sp.spmatrix, thickness: np.ndarra
         border = np.zeros(len(lab), bool)
         border[rows[ok[rows] & ok[cols] & ~same]] = True
         inside = sp.csr_matrix((g.data[same], (rows[same], cols[same])), shape=g.shape)
-        far = np.zeros(len(lab))
+        far = np.full(len(lab), np.inf)  # a part that meets no other: all inside
         if border.any():
             far = csgraph.dijkstra(inside, directed=False, indices=np.flatnonzero(border), min_only=True)
-        far[~np.isfinite(far)] = np.inf  # a part alone (no border): all inside
         size = np.bincount(lab[ok], minlength=J)
         reach = np.full(J, -np.inf)
         np.maximum.at(reach, lab[ok], far[ok])
