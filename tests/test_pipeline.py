@@ -77,7 +77,7 @@ def test_result_contents_and_determinism():
     assert a.labels.shape == (len(shape.points),) and a.face_labels.shape == (len(shape.faces),)
     assert a.modes.n_modes == 30 and a.articulation.min() == 1.0
     assert set(a.timings) >= {"modes", "clustering", "total"}
-    assert a.error_curve["counts"][-1] == max(OVERSEGMENTS)  # the largest of the merge's starts
+    assert a.error_curve["counts"][-1] == OVERSEGMENTS[0]  # a given count: the merge's one start
     # every part is connected on the mesh
     from scipy.sparse.csgraph import connected_components
 

@@ -204,8 +204,8 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
         leave it short or above (logged).
     initial_parts : int or None, default=None
         Sec. 5's count: the over-segmentation the merge starts from (``"support"``; default: each
-        of :data:`modalparts.segmentation.merge.OVERSEGMENTS`, their merges' medoid kept), or the
-        hierarchy's start (``"knee"``).
+        of :data:`modalparts.segmentation.merge.OVERSEGMENTS`, their merges' medoid kept, or with
+        `n_parts` the first of them), or the hierarchy's start (``"knee"``).
     max_parts : int, default=20   largest count the knee is looked for among (``"knee"``)
     neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"
     radius : float or None   ball radius of ``"radius"`` (default: from the point spacing)
@@ -375,7 +375,8 @@ def _initial_count(modes, params: dict) -> int | None:
     """Sec. 5's part count: the over-segmentation the merge starts from (``count="support"``, every
     piece of the file over-segmented as it would be alone), else `initial_parts` or `n_parts`."""
     if params["count"] == "support":
-        return params.get("initial_parts") or _oversegment(max(OVERSEGMENTS), int(modes.n_components), params)
+        top = OVERSEGMENT if params["n_parts"] is not None else max(OVERSEGMENTS)  # one start for a given count
+        return params.get("initial_parts") or _oversegment(top, int(modes.n_components), params)
     return params["n_parts"] if params.get("initial_parts") is None else params["initial_parts"]
 
 
@@ -622,10 +623,11 @@ def _support_parts(st: _Stage, cl, params: dict):
 
 def _starts(cl, n_comp: int, params: dict) -> list:
     """The over-segmentations the merge starts from, ``[(count, (n,) labels)]``: the
-    clustering's `initial_parts` when given, else its sweep's counts of
-    :data:`~modalparts.segmentation.merge.OVERSEGMENTS` (each times the pieces of the Hessian,
-    at least `n_parts`) that it reached."""
-    if params.get("initial_parts") is not None or not cl.candidates:
+    clustering's own when `initial_parts` or `n_parts` is given (a count given is merged to from
+    one start, as measured in docs/DESIGN.md, "A part count you give"), else its sweep's counts
+    of :data:`~modalparts.segmentation.merge.OVERSEGMENTS` (each times the pieces of the
+    Hessian) that it reached."""
+    if params.get("initial_parts") is not None or params["n_parts"] is not None or not cl.candidates:
         return [(cl.n_parts, cl.labels)]
     counts = sorted({_oversegment(c, n_comp, params) for c in OVERSEGMENTS})
     starts = [(c, cl.labels if c == cl.n_parts else cl.candidates[c]) for c in counts if c in cl.candidates]
