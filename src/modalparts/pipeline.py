@@ -29,7 +29,7 @@ from .rigging.roots import limb_roots, root_bonds
 from .rigging.skeleton import Skeleton, skeleton
 from .rigging.weights import association_weights, neck_blend
 from .segmentation.boundary import Supports, kernels_and_supports, optimize_boundaries
-from .segmentation.clustering import Clustering, cluster, merge_slivers, merge_small_parts
+from .segmentation.clustering import Clustering, best_points, cluster, merge_slivers, merge_small_parts
 from .segmentation.creases import crease_normals, edge_capacities, snap_to_creases
 from .segmentation.hierarchy import hierarchical_refinement, refine_part, relabel_leaves, settle_count
 from .segmentation.local_modes import part_forms, update_forms
@@ -638,10 +638,8 @@ def _clustering_at(data, cl, count: int, labels: np.ndarray):
     """`cl` with the sweep's parts at `count` (`labels`): their errors against their own part
     and as seeds the point each part fits best."""
     errors = assigned_errors(data, fit_parts(data, labels, count), labels)
-    order = np.lexsort((errors, labels))
-    first = np.r_[True, labels[order][1:] != labels[order][:-1]]
-    seeds = order[first & (labels[order] >= 0)]
-    return dataclasses.replace(cl, labels=labels, n_parts=int(count), seeds=seeds, errors=errors)
+    return dataclasses.replace(cl, labels=labels, n_parts=int(count), seeds=best_points(labels, errors),
+                               errors=errors)
 
 
 def _merged(st: _Stage, labels: np.ndarray, bm, params: dict, *, optimize: bool = True):

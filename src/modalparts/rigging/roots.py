@@ -20,6 +20,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from ..segmentation.clustering import part_medians
+
 __all__ = ["RATIO", "limb_roots", "root_bonds"]
 
 #: how much thinner than a part a neighbour and their boundary must be for the part to get a limb root there
@@ -99,10 +101,8 @@ def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *,
     g = sp.coo_matrix(graph)
     csr = sp.csr_matrix(graph)
     log_t = np.log(np.asarray(thickness, np.float64))
-    order = np.argsort(labels, kind="stable")
-    start = np.searchsorted(labels[order], np.arange(K + 1))
-    median = np.array([np.median(log_t[order[start[k]:start[k + 1]]]) for k in range(K)])
-    size = np.diff(start)
+    median = part_medians(labels, log_t, K)
+    size = np.bincount(labels[labels >= 0], minlength=K)
     B, L, pts, pair = _boundaries(labels, g)
     neck = np.array([np.median(log_t[pts[pair == q]]) for q in range(len(B))])
     regions, part_of, limb_of = labels.copy(), list(range(K)), [-1] * K

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 import scipy.sparse as sp
@@ -77,6 +78,23 @@ def label_pairs(labels: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.nd
     return np.unique(np.sort(np.column_stack([a[ok], b[ok]]), axis=1), axis=0).reshape(-1, 2)
 
 
+def part_medians(labels: np.ndarray, values: np.ndarray, n_parts: int) -> np.ndarray:
+    """The median of `values` ``(n,)`` over each part 0..n_parts-1 of `labels` (-1 ignored):
+    ``(n_parts,)``, NaN for an empty part."""
+    order = np.argsort(labels, kind="stable")
+    start = np.searchsorted(labels[order], np.arange(n_parts + 1))
+    return np.array([np.median(values[order[a:b]]) if b > a else np.nan for a, b in pairwise(start)])
+
+
+def best_points(labels: np.ndarray, errors: np.ndarray) -> np.ndarray:
+    """Per part present in `labels` (-1 ignored), in the order of the part ids, the point of least
+    `errors`: the point its part fits best."""
+    order = np.lexsort((errors, labels))
+    first = np.ones(len(order), bool)
+    first[1:] = labels[order][1:] != labels[order][:-1]
+    return order[first & (labels[order] >= 0)]
+
+
 def _peak(errors: np.ndarray, labels: np.ndarray, counted: np.ndarray, quantile: float):
     """The value the error curve plots (Fig. 4): the `quantile` of the errors of
     the `counted` points with a part; `errors` may hold one row per candidate."""
@@ -129,11 +147,7 @@ def merge_slivers(labels: np.ndarray, lengths: sp.spmatrix, thickness: np.ndarra
         size = np.bincount(lab[ok], minlength=J)
         reach = np.full(J, -np.inf)
         np.maximum.at(reach, lab[ok], far[ok])
-        order = np.argsort(lab[ok], kind="stable")
-        start = np.searchsorted(lab[ok][order], np.arange(J + 1))
-        tt = t[ok][order]
-        med = np.array([np.median(tt[start[j]:start[j + 1]]) if start[j + 1] > start[j] else 0.0 for j in range(J)])
-        return (size > 0) & (reach < depth * med), size
+        return (size > 0) & (reach < depth * part_medians(lab, t, J)), size
 
     return _give_away(labels, g, shallow)
 
@@ -268,10 +282,7 @@ def lloyd(
         new = connected_assign(L, seeds, graph, allowed=allowed)
         # a seed moves to the point of its part that the part fits best
         Lown = np.where(new >= 0, L[np.arange(len(new)), np.maximum(new, 0)], np.inf)
-        order = np.lexsort((Lown, new))
-        first = np.ones(len(order), bool)
-        first[1:] = new[order][1:] != new[order][:-1]
-        cand = order[first & (new[order] >= 0)]
+        cand = best_points(new, Lown)
         seeds = seeds.copy()
         seeds[new[cand]] = cand
         changed = np.count_nonzero(new != labels)

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..evaluation.metrics import rand_distance
+from .clustering import part_medians
 from .hierarchy import softest_participation
 from .local_modes import part_forms
 
@@ -120,9 +121,8 @@ def _pair_measures(bm: BoundaryMeasures, labels: np.ndarray, ops, points, U, A, 
     pairs = np.column_stack([keys // J, keys % J])
     crease = np.bincount(inv, weights=bm.cost[cross]) / np.maximum(np.bincount(inv, weights=bm.length[cross]), 1e-300)
     order = np.argsort(labels, kind="stable")
-    sorted_labels = labels[order]
-    start = np.searchsorted(sorted_labels, np.arange(J + 1))
-    median = np.array([np.median(bm.log_thickness[order[start[k]:start[k + 1]]]) for k in range(J)])
+    start = np.searchsorted(labels[order], np.arange(J + 1))
+    median = part_medians(labels, bm.log_thickness, J)
     x = np.empty((len(pairs), 4))
     x[:, 3] = opposed_faces(bm, labels, pairs)
     for q, (i, j) in enumerate(pairs.tolist()):
