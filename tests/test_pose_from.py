@@ -262,6 +262,13 @@ def test_pose_from_errors(rigged, tmp_path, capsys):
     assert exc.value.code == 2
     assert main(["-q", "pose", str(out), "--glb", str(tmp_path / "a.glb")]) == 2
     assert "--glb writes the rig fitted by --from" in capsys.readouterr().err
+    # an output named without its format's suffix is one line and nothing written (it was a traceback)
+    _write_off(tmp_path / "same.off", p, f)
+    for option, name, want in (("-o", "picture", ".png"), ("--mesh", "posed.obj", ".ply"), ("--glb", "rig", ".glb")):
+        assert main(["-q", "pose", str(out), "--from", str(tmp_path / "same.off"), option, str(tmp_path / name)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"{option} names a {want} file" in err
+        assert not (tmp_path / name).exists()
 
 
 def test_rotation_matrix_is_what_the_fit_returns(chain):

@@ -217,7 +217,10 @@ def _write_pose_files(args, png: Path, glb: Path | None, state, skel, weights, l
 
     rest, faces = state["input_points"], state["input_faces"]
     targets = [png] + ([Path(args.mesh)] if args.mesh else []) + ([glb] if glb else [])
-    for target in targets:
+    for target, suffix, option in zip(targets, [".png"] + [".ply"] * bool(args.mesh) + [".glb"] * bool(glb),
+                                      ["-o"] + ["--mesh"] * bool(args.mesh) + ["--glb"] * bool(glb), strict=True):
+        if target.suffix.lower() != suffix:
+            raise InputError(f"cannot write {target}: {option} names a {suffix} file")
         if not target.parent.is_dir():
             raise InputError(f"cannot write {target}: no folder {target.parent}")
     tmps = [_temp_beside(t) for t in targets]
