@@ -89,6 +89,27 @@ def test_rigid_fields_and_participation_are_measured_on_the_region():
     assert np.allclose(participation(E), [1.0, 0.05])
 
 
+@pytest.mark.parametrize("collinear", [False, True])
+def test_nonrigid_fraction_is_the_residual_of_the_rigid_least_squares(collinear):
+    """The closed form (translations and rotations about the centroid) against the per-point
+    least-squares fit of fit_parts, also for points on a line (a rank-2 inertia tensor)."""
+    from modalparts.analysis.rigid_fit import fit_data, fit_parts, nonrigid_fraction
+
+    rng = np.random.default_rng(2)
+    pts = rng.normal(size=(50, 3)) * [3.0, 1.0, 0.5] + 10.0
+    if collinear:
+        pts = np.outer(rng.normal(size=50), [1.0, 2.0, -1.0]) + 10.0
+    U = rng.normal(size=(150, 4))
+    U[:, 0] = (np.array([1.0, 2.0, 3.0]) + np.cross([0.2, -0.4, 0.1], pts)).ravel()  # rigid
+    data = fit_data(pts, U, np.ones(4))
+    X = fit_parts(data, np.zeros(50, np.int64), 1)[0]
+    fitted = X[:3].T[None] + np.cross(X[3:].T[None], data.P[:, None, :])
+    resid = ((data.U - fitted.transpose(0, 2, 1)) ** 2).sum(axis=(0, 1)) / (data.U ** 2).sum(axis=(0, 1))
+    got = nonrigid_fraction(pts, U)
+    assert got[0] < 1e-12
+    np.testing.assert_allclose(got[1:], resid[1:], rtol=1e-6)
+
+
 def test_hierarchy_keeps_capsules_whole_and_cuts_the_joints():
     # a capsule's softest field bends it all along: no joint, so it is not halved; the
     # paper's stop alone (kappa_1 > lambda_Nt) halves every capsule of this chain

@@ -183,24 +183,42 @@ def local_rigidity(ops: ArapOperators, U: np.ndarray, *, chunk: int | None = Non
     U = np.asarray(U, dtype=np.float64)
     if U.ndim == 1:
         U = U[:, None]
+    if mask is not None:
+        return _masked_rigidity(ops, U, np.asarray(mask, bool))
     n, K = ops.n, U.shape[1]
-    pts = np.arange(n) if mask is None else np.flatnonzero(mask)
-    rows3 = (3 * pts[:, None] + np.arange(3)).ravel()
-    if mask is None:
-        edges, scatter, G = slice(None), ops.scatter, ops.G
-    else:
-        edges = np.flatnonzero(np.asarray(mask, bool)[ops.rows])
-        scatter, G = ops.scatter[pts][:, edges], ops.G[rows3]
-    rows, cols, Cp = ops.rows[edges], ops.cols[edges], ops.Cpinv[pts]
     if chunk is None:  # as many fields as keep a per-edge (m, 3, k) array near 48 MB, 16 to 64
-        chunk = int(np.clip(6_000_000 // max(3 * len(rows), 1), 16, 64))
+        chunk = int(np.clip(6_000_000 // max(3 * len(ops.rows), 1), 16, 64))
     out = np.zeros((n, K))
     for k0 in range(0, K, chunk):
         Uk = U[:, k0 : k0 + chunk].reshape(n, 3, -1)
-        delta = Uk[rows] - Uk[cols]  # (m, 3, k)
-        first = scatter @ np.einsum("mak,mak->mk", delta, delta)
+        delta = Uk[ops.rows] - Uk[ops.cols]  # (m, 3, k)
+        first = ops.scatter @ np.einsum("mak,mak->mk", delta, delta)
         # b_i^T C_i^+ b_i: one batched 3x3 product per point
-        b = (G @ U[:, k0 : k0 + chunk]).reshape(len(pts), 3, -1)
-        second = (np.matmul(Cp, b) * b).sum(axis=1)
-        out[pts, k0 : k0 + chunk] = np.maximum(first - second, 0.0)
+        b = (ops.G @ U[:, k0 : k0 + chunk]).reshape(n, 3, -1)
+        second = (np.matmul(ops.Cpinv, b) * b).sum(axis=1)
+        out[:, k0 : k0 + chunk] = np.maximum(first - second, 0.0)
+    return out
+
+
+def _masked_rigidity(ops: ArapOperators, U: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """:func:`local_rigidity` on the points of `mask` only, summed over their own edges:
+    ``b_i = sum_j w_ij (u_i - u_j) x d_ij`` is ``(G u)_i`` without slicing `G` or the scatter
+    (slicing them cost more than the sums on a region of the merge). The per-edge arrays
+    are ``(3K, e)``, edges last: with the few fields of a merge, an ``(e, 3, K)`` layout made
+    numpy loop over ``K`` at a time."""
+    n, K = ops.n, U.shape[1]
+    pts = np.flatnonzero(mask)
+    edges = np.flatnonzero(mask[ops.rows])
+    rows, cols = ops.rows[edges], ops.cols[edges]
+    local = np.cumsum(mask) - 1  # a masked point's row among `pts`
+    scatter = sp.csr_matrix((ops.w[edges], (local[rows], np.arange(len(edges)))), shape=(len(pts), len(edges)))
+    Uk = U.reshape(n, 3 * K)
+    delta = np.ascontiguousarray((np.take(Uk, rows, axis=0) - np.take(Uk, cols, axis=0)).T)  # (3K, e)
+    x, y, z = delta[:K], delta[K : 2 * K], delta[2 * K :]
+    dx, dy, dz = np.take(ops.d, edges, axis=0).T
+    first = scatter @ (x * x + y * y + z * z).T
+    b = (scatter @ np.vstack([y * dz - z * dy, z * dx - x * dz, x * dy - y * dx]).T).reshape(-1, 3, K)
+    second = (np.matmul(np.take(ops.Cpinv, pts, axis=0), b) * b).sum(axis=1)
+    out = np.zeros((n, K))
+    out[pts] = np.maximum(first - second, 0.0)
     return out

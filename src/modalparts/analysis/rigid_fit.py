@@ -135,20 +135,39 @@ def assigned_errors(data: FitData, X: np.ndarray, labels: np.ndarray) -> np.ndar
     return out
 
 
+def _inertia_solve(inertia: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``I^-1 b`` for a points' inertia tensor ``(3, 3)``; its pseudo-inverse for collinear points
+    (which turn about their line without moving)."""
+    lam_min = np.linalg.eigvalsh(inertia)[0] if np.trace(inertia) > 0 else 0.0
+    if lam_min > 1e-10 * np.trace(inertia):
+        return np.linalg.solve(inertia, b)
+    return np.linalg.pinv(inertia, rcond=1e-10, hermitian=True) @ b
+
+
 def nonrigid_fraction(points: np.ndarray, U: np.ndarray, groups: np.ndarray | None = None) -> np.ndarray:
     """For each field (column of `U`, (3n, K), on `points` (n, 3)) the share of its
     squared norm that no linearized rigid motion of all the points explains:
     0 for a field rigid on them, 1 for one orthogonal to every rigid motion.
     With `groups` (K,) (:func:`modalparts.analysis.articulation.eigen_groups`), each
     field gets its eigenspace's share (the sums of the residuals and norms over
-    the group's fields), the same for any basis of it."""
+    the group's fields), the same for any basis of it.
+
+    About the points' centroid the translations and the rotations are orthogonal, so the
+    explained part is ``|sum u|^2 / n + b^T I^-1 b`` with ``b = sum p x u`` and ``I`` the
+    points' inertia tensor (:func:`fit_parts`' normal equations, block-diagonal there), with
+    no per-point fit."""
+    points = np.asarray(points, dtype=np.float64)
     n = len(points)
-    K = np.asarray(U).shape[1]
-    data = fit_data(points, U, np.ones(K))
-    X = fit_parts(data, np.zeros(n, np.int64), 1)[0]  # (6, K)
-    fitted = X[:3].T[None] + np.cross(X[3:].T[None], data.P[:, None, :])  # (n, K, 3)
-    resid = ((data.U - fitted.transpose(0, 2, 1)) ** 2).sum(axis=(0, 1))
-    norm = (data.U**2).sum(axis=(0, 1))
+    V = np.asarray(U, dtype=np.float64).reshape(n, 3, -1)
+    s = np.linalg.norm(np.ptp(points, axis=0)) or 1.0
+    P = (points - points.mean(axis=0)) / s
+    inertia = (P * P).sum() * np.eye(3) - P.T @ P
+    t = V.sum(axis=0)  # (3, K)
+    b = np.stack([P[:, 1] @ V[:, 2] - P[:, 2] @ V[:, 1], P[:, 2] @ V[:, 0] - P[:, 0] @ V[:, 2],
+                  P[:, 0] @ V[:, 1] - P[:, 1] @ V[:, 0]])  # (3, K): sum_i p_i x u_i
+    explained = (t * t).sum(axis=0) / n + (b * _inertia_solve(inertia, b)).sum(axis=0)
+    norm = np.einsum("nak,nak->k", V, V)
+    resid = np.maximum(norm - explained, 0.0)
     if groups is not None:
         resid, norm = np.bincount(groups, weights=resid)[groups], np.bincount(groups, weights=norm)[groups]
     return resid / np.maximum(norm, 1e-300)

@@ -147,13 +147,14 @@ def softest_participation(ops: ArapOperators, points: np.ndarray, U: np.ndarray,
     if not len(kappa):
         return None
     m = group_end(kappa, n_fields)
-    Z = region_fields(ops, U, region, X[:, :m])
     g = eigen_groups(kappa[:m])
-    kept = np.flatnonzero(_nonrigid_on(points, Z, region, rigid_share, g))
+    idx = np.flatnonzero(region)
+    on_region = np.take(U.reshape(ops.n, 3, -1), idx, axis=0).reshape(3 * len(idx), -1) @ X[:, :m]
+    kept = np.flatnonzero(nonrigid_fraction(points[idx], on_region, g) >= rigid_share)
     if not len(kept):
         return None
     first = kept[g[kept] == g[kept[0]]]  # the softest kept field's eigenspace
-    E = local_rigidity(ops, Z[:, first], mask=region)
+    E = local_rigidity(ops, region_fields(ops, U, region, X[:, first]), mask=region)
     return float(participation(_softest_errors(E[region], kappa[first]))[0])
 
 

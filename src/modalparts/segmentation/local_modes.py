@@ -26,7 +26,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 
 from ..analysis.articulation import articulation, group_end
@@ -147,9 +146,9 @@ def reduced_eigenproblem(A: np.ndarray, S: np.ndarray, *, vectors: bool = True):
     T = V[:, keep] / np.sqrt(b[keep])
     M = T.T @ A @ T
     if vectors:
-        kappa, Y = sla.eigh(M)
+        kappa, Y = np.linalg.eigh(M)
     else:
-        kappa = sla.eigh(M, eigvals_only=True)
+        kappa = np.linalg.eigvalsh(M)
     ok = kappa > 1e-6 * max(abs(kappa).max(), 1e-300)
     return (kappa[ok], (T @ Y)[:, ok]) if vectors else kappa[ok]
 
@@ -210,5 +209,5 @@ def region_fields(ops: ArapOperators, U: np.ndarray, region: np.ndarray, X: np.n
         return Z.reshape(3 * n, M)
     idx = np.flatnonzero(reach)
     Z = np.zeros((n, 3, M))
-    Z[idx] = (U.reshape(n, 3, -1)[idx].reshape(3 * len(idx), -1) @ X).reshape(-1, 3, M)
+    Z[idx] = (np.take(U.reshape(n, 3, -1), idx, axis=0).reshape(3 * len(idx), -1) @ X).reshape(-1, 3, M)
     return Z.reshape(3 * n, M)
