@@ -23,6 +23,7 @@ from .analysis.energy import arap_hessian, arap_operators
 from .analysis.modes import compute_modes
 from .analysis.neighborhood import KINDS, neighborhood
 from .analysis.rigid_fit import assigned_errors, fit_data, fit_parts, local_errors
+from .beside import Beside
 from .errors import InputError, check_int
 from .result import Decomposition
 from .rigging.roots import limb_roots, root_bonds
@@ -608,8 +609,14 @@ def _support_parts(st: _Stage, cl, params: dict):
     bm = boundary_measures(P, cut["edges"], cost, cut["thickness"], cut["normals"])
     starts = _starts(cl, int(st.modes.n_components), params)
     # Sec. 6.2 on the first start only: the others merge from their Sec. 5 boundaries (moved onto
-    # the creases), which costs less and makes them differ more (docs/DESIGN.md, "Several starts")
-    runs = [_merged(st, start, bm, params, optimize=q == 0) for q, (_, start) in enumerate(starts)]
+    # the creases), which costs less and makes them differ more (docs/DESIGN.md, "Several starts");
+    # those others run beside the first on another core where one is free (modalparts.beside)
+    others = Beside(lambda: [_merged(st, start, bm, params, optimize=False) for _, start in starts[1:]])
+    runs = [_merged(st, starts[0][1], bm, params)]
+    t = time.perf_counter()
+    runs += others.result()
+    if others.forked:  # the child's stage times stayed in the child: the wait is what the merge added
+        st.timings["hierarchy"] = st.timings.get("hierarchy", 0.0) + time.perf_counter() - t
     k = medoid([r[0] for r in runs]) if len(runs) > 1 else 0
     labels, boundary, merges, leaf_sizes = runs[k]
     count, start = starts[k]
