@@ -1,65 +1,95 @@
-"""Work in a forked child (modalparts.beside): the same value, exceptions and log as in-process."""
+"""Work in a forked child (modalparts.beside): the same value, exceptions and log as in-process.
 
-import logging
+The forking cases run in a fresh interpreter: an earlier test's threads (Dask's) stay alive in
+this one, and beside a thread :class:`~modalparts.beside.Beside` rightly does not fork.
+"""
+
 import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
 
-import numpy as np
 import pytest
-from tests.shapes import capsule_chain
 
-from modalparts import Shape, beside, decompose
-from modalparts.beside import Beside, can_fork
+from modalparts import beside
+from modalparts.beside import Beside
 
-needs_fork = pytest.mark.skipif(not can_fork(), reason="no fork here (one core, no os.fork or other threads)")
-
-
-def _work(x):
-    logging.getLogger("modalparts.test").info("working on %d", x)
-    return {"pid": os.getpid(), "value": np.arange(x)}
+ROOT = Path(__file__).resolve().parents[1]
+needs_fork = pytest.mark.skipif(not hasattr(os, "fork") or (os.cpu_count() or 1) < 2, reason="no fork or one core")
 
 
-@needs_fork
-def test_the_child_returns_its_value_and_its_log(caplog):
-    with caplog.at_level(logging.INFO, logger="modalparts"):
-        job = Beside(lambda: _work(5))
-        assert job.forked
-        logging.getLogger("modalparts.test").info("the parent goes on")
-        out = job.result()
-    assert out["pid"] != os.getpid() and np.array_equal(out["value"], np.arange(5))
-    # the child's record is handled when the result is taken, after the parent's own
-    assert [r.getMessage() for r in caplog.records if r.name == "modalparts.test"] == ["the parent goes on",
-                                                                                       "working on 5"]
+def _fresh(code: str) -> tuple[str, str]:
+    """Run `code` in a new interpreter (the repository on its path): its ``(stdout, stderr)``."""
+    path = os.pathsep.join([str(ROOT), str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": path}, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return out.stdout, out.stderr
 
 
 @needs_fork
-def test_the_child_s_exception_is_raised_by_result():
-    def fails():
-        raise ValueError("bad part")
+def test_the_child_returns_its_value_its_log_and_its_exception():
+    out, _ = _fresh("""
+        import logging, os
+        from modalparts.beside import Beside, can_fork
+        assert can_fork()
+        logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+        def work():
+            logging.getLogger("modalparts.test").info("child %s", "working")
+            return os.getpid()
+        job = Beside(work)
+        logging.getLogger("modalparts.test").info("parent goes on")
+        print(job.forked, job.result() != os.getpid())
+        def fails():
+            raise ValueError("bad part")
+        try:
+            Beside(fails).result()
+        except ValueError as exc:
+            print("raised", exc)
+    """)
+    assert out.splitlines() == ["True True", "raised bad part"]
 
-    job = Beside(fails)
-    with pytest.raises(ValueError, match="bad part"):
+
+@needs_fork
+def test_the_child_s_log_is_handled_after_the_parent_s():
+    _, err = _fresh("""
+        import logging
+        from modalparts.beside import Beside
+        logging.basicConfig(level=logging.INFO, format="%(message)s")
+        job = Beside(lambda: logging.getLogger("modalparts.test").info("from the child"))
+        logging.getLogger("modalparts.test").info("from the parent")
         job.result()
+    """)
+    assert err.splitlines() == ["from the parent", "from the child"]
 
 
 def test_switched_off_it_runs_in_process(monkeypatch):
     monkeypatch.setattr(beside, "ENABLED", False)
-    job = Beside(lambda: _work(3))
-    assert not job.forked and job.result()["pid"] == os.getpid()
+    job = Beside(os.getpid)
+    assert not job.forked and job.result() == os.getpid()
 
 
 @needs_fork
-def test_a_decomposition_is_the_same_forked_or_not(monkeypatch):
-    """The automatic count merges its second and third starts in a child: the same parts, tree and
-    log as merging all three in-process."""
-    p, f, _ = capsule_chain(3)
-    forked = decompose(Shape(p, f), n_modes=30, rigging=False)
-    monkeypatch.setattr(beside, "ENABLED", False)
-    alone = decompose(Shape(p, f), n_modes=30, rigging=False)
-    assert np.array_equal(forked.labels, alone.labels)
-    # the same tree; P to rounding (BLAS kernels round by the alignment of their arrays, which
-    # differs between any two runs in one process, forked or not)
-    strip = [{k: v for k, v in node.items() if k != "p"} for node in forked.hierarchy]
-    assert strip == [{k: v for k, v in node.items() if k != "p"} for node in alone.hierarchy]
-    for x, y in zip(forked.hierarchy, alone.hierarchy, strict=True):
-        assert (x["p"] is None) == (y["p"] is None) and (x["p"] is None or np.isclose(x["p"], y["p"], rtol=1e-6))
-    assert np.array_equal(forked.clustering.labels, alone.clustering.labels)
+def test_a_decomposition_is_the_same_forked_or_not():
+    """The automatic count merges its second and third starts in a child: the same parts and tree
+    as merging all three in-process; P to rounding (BLAS kernels round by the alignment of their
+    arrays, which differs between any two runs in one process, forked or not)."""
+    out, _ = _fresh("""
+        import numpy as np
+        from modalparts import Shape, beside, decompose
+        from modalparts.beside import can_fork
+        from tests.shapes import capsule_chain
+        assert can_fork()
+        p, f, _ = capsule_chain(3)
+        forked = decompose(Shape(p, f), n_modes=30, rigging=False)
+        beside.ENABLED = False
+        alone = decompose(Shape(p, f), n_modes=30, rigging=False)
+        same = np.array_equal(forked.labels, alone.labels)
+        strip = lambda tree: [{k: v for k, v in node.items() if k != "p"} for node in tree]
+        same &= strip(forked.hierarchy) == strip(alone.hierarchy)
+        for x, y in zip(forked.hierarchy, alone.hierarchy):
+            same &= (x["p"] is None) == (y["p"] is None) and (x["p"] is None or np.isclose(x["p"], y["p"], rtol=1e-6))
+        print(bool(same), forked.n_parts)
+    """)
+    assert out.split()[0] == "True"

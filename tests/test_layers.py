@@ -16,7 +16,7 @@ PACKAGE = Path(modalparts.__file__).parent
 
 #: lowest first; rooms of one layer do not import each other
 LAYERS = (
-    ("errors",),
+    ("errors", "beside"),
     ("readers",),
     ("shape",),
     ("analysis", "evaluation"),
