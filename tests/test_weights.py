@@ -95,6 +95,41 @@ def test_neck_blend_spreads_each_joint_by_its_neck_width():
         assert np.sqrt((d * (x - m) ** 2).sum() / d.sum()) == pytest.approx(neck, rel=0.1)
 
 
+def _tube(L, R=8):
+    """A tube of `L` rings of `R` points as a graph, and each point's ring."""
+    import scipy.sparse as sp
+
+    idx = np.arange(L * R).reshape(L, R)
+    a = np.concatenate([idx[:-1].ravel(), idx.ravel()])
+    b = np.concatenate([idx[1:].ravel(), np.roll(idx, -1, axis=1).ravel()])
+    A = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(L * R, L * R))
+    return (A + A.T).tocsr(), idx.ravel() // R
+
+
+@pytest.mark.parametrize("limb_root", [False, True])
+def test_neck_blend_does_not_blend_siblings_that_touch(limb_root):
+    """Two legs touching each other (a crotch) beside the body they hang from: each leg's points
+    keep no weight of the other leg, while both blend with the body across their joints. With the
+    body split into its own joint and a limb root (one part, two joints: Skeleton.parts), a leg
+    under the limb root is still the other leg's sibling, and blends with both body joints."""
+    from modalparts.rigging.weights import neck_blend
+
+    A, ring = _tube(300)
+    labels = np.repeat([1, 2, 0], 100)[ring]  # leg, leg, body: the legs touch at ring 100
+    parents, parts = np.array([-1, 0, 0]), None
+    if limb_root:  # joint 3: the body's limb root towards leg 1, holding the body's rings 200-219
+        labels[(ring >= 200) & (ring < 220)] = 3
+        parents, parts = np.array([-1, 3, 0, 0]), np.array([0, 1, 2, 0])
+    J = len(parents)
+    out = neck_blend(np.eye(J)[labels], labels, parents, A, np.full(len(labels), 10.0), 1.0, parts=parts)
+    assert (out >= 0).all() and np.allclose(out.sum(axis=1), 1)
+    assert (out[labels == 1, 2] == 0).all() and (out[labels == 2, 1] == 0).all()
+    # leg 2 blends into the body; with the limb root, into that joint of the body (a sibling joint, not a sibling part)
+    assert out[(ring >= 195) & (ring < 200), 3 if limb_root else 0].max() > 0.2
+    if limb_root:  # the limb root and the body's own joint blend too: they are one part
+        assert out[(ring >= 220) & (ring < 225), 3].max() > 0.2
+
+
 def test_heat_diffuse_is_the_heat_kernel_of_the_walk():
     """The Chebyshev series equals exp(-t (I - P)) column by column, each column at its own time."""
     import scipy.sparse as sp

@@ -180,7 +180,8 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
         skel = dataclasses.replace(skel, parts=part_of)
     t2 = time.perf_counter()
     if thickness is not None:
-        weights = neck_blend(weights, labels, skel.parents, W, thickness, float(np.linalg.norm(ops.d, axis=1).mean()))
+        weights = neck_blend(weights, labels, skel.parents, W, thickness, float(np.linalg.norm(ops.d, axis=1).mean()),
+                             parts=skel.parts)
     if timings is not None:
         timings["weights"] = (t1 - t) + (time.perf_counter() - t2)
         timings["skeleton"] = t2 - t1

@@ -209,7 +209,7 @@ MIN_WEIGHT = 1e-3
 
 
 def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, graph: sp.spmatrix,
-               widths: np.ndarray, h: float) -> np.ndarray:
+               widths: np.ndarray, h: float, parts: np.ndarray | None = None) -> np.ndarray:
     """Weights whose blend zone at each joint is as wide as the joint's neck: ``(N, J)``, rows >= 0
     summing to 1.
 
@@ -221,7 +221,8 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
     ``h sqrt(t / 2)``, so ``t_j = 2 (r_j / h)^2``. The subtrees are then nested again (a child's at
     most its parent's, siblings together at most theirs) and the weights are their differences,
     ``w_j = S_j - sum_{children c} S_c``, those below `MIN_WEIGHT` dropped (docs/DESIGN.md, "Blend
-    zones as wide as the neck").
+    zones as wide as the neck"). A subtree weighs only on the regions of its own chain (:func:`_on_chain`):
+    where siblings touch, each point moves with its own.
 
     Parameters
     ----------
@@ -231,6 +232,8 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
     graph : (N, N) sparse   the neighbourhood graph
     widths : (N,) float   the local thickness (medial radius), in the points' units
     h : float   the graph's mean edge length
+    parts : (J,) int or None   the part of each joint (:class:`~modalparts.rigging.skeleton.Skeleton`'s
+        ``parts``; default: each joint its own part)
     """
     W = np.asarray(weights, np.float64)
     parents = np.asarray(parents, np.int64)
@@ -245,6 +248,7 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
     if not r.max(initial=0.0) > 0 or not h > 0:
         return W
     S = heat_diffuse(S, graph, 2.0 * (r / h) ** 2)
+    S *= _on_chain(parents, order, parts)[labels]
     for p in order:  # parents before children: nest the subtrees again
         kids = np.flatnonzero(parents == p)
         if len(kids):
@@ -257,6 +261,23 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
             out[:, parents[j]] -= S[:, j]
     out[out < MIN_WEIGHT] = 0.0  # the diffusion's far tails: a point away from the joint keeps its bones alone
     return out / np.maximum(out.sum(axis=1, keepdims=True), 1e-300)
+
+
+def _on_chain(parents: np.ndarray, order: list, parts: np.ndarray | None = None) -> np.ndarray:
+    """``(J, J)`` bool: whether joint ``j``'s subtree may weigh on the points of region ``r``:
+    the part of ``j`` is the part of ``r``, one of its ancestors or one of its descendants in the
+    tree of the parts (`parts` ``(J,)``: the part of each joint, default each its own; a part's
+    limb roots are joints of that part). Sibling parts (two legs touching at a crotch, an arm
+    against the flank of a sibling) move independently, and a point weighted between them is
+    dragged half-way when they part."""
+    J = len(parents)
+    up = np.eye(J, dtype=bool)  # up[r, j]: j is r or an ancestor of r
+    for j in order:  # parents before children
+        if parents[j] >= 0:
+            up[j] |= up[parents[j]]
+    Q = np.eye(J)[:, :J] if parts is None else np.eye(int(np.max(parts)) + 1)[np.asarray(parts, np.int64)]
+    above = (Q.T @ up @ Q) > 0  # part a has a joint below one of part b
+    return (Q @ (above | above.T) @ Q.T) > 0
 
 
 def _neck_widths(labels: np.ndarray, parents: np.ndarray, graph: sp.spmatrix, widths: np.ndarray) -> np.ndarray:
