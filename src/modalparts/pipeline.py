@@ -612,12 +612,14 @@ def _support_parts(st: _Stage, cl, params: dict):
     # Sec. 6.2 on the first start only: the others merge from their Sec. 5 boundaries (moved onto
     # the creases), which costs less and makes them differ more (docs/DESIGN.md, "Several starts");
     # those others run beside the first on another core where one is free (modalparts.beside)
-    others = Beside(lambda: [_merged(st, start, bm, params, optimize=False) for _, start in starts[1:]])
+    rest = starts[1:]
+    others = Beside(lambda: [_merged(st, start, bm, params, optimize=False) for _, start in rest]) if rest else None
     runs = [_merged(st, starts[0][1], bm, params)]
-    t = time.perf_counter()
-    runs += others.result()
-    if others.forked:  # the child's stage times stayed in the child: the wait is what the merge added
-        st.timings["hierarchy"] = st.timings.get("hierarchy", 0.0) + time.perf_counter() - t
+    if others is not None:
+        t = time.perf_counter()
+        runs += others.result()
+        if others.forked:  # the child's stage times stayed in the child: the wait is what the merge added
+            st.timings["hierarchy"] = st.timings.get("hierarchy", 0.0) + time.perf_counter() - t
     k = medoid([r[0] for r in runs]) if len(runs) > 1 else 0
     labels, boundary, merges, leaf_sizes = runs[k]
     count, start = starts[k]
