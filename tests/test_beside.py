@@ -16,7 +16,8 @@ from modalparts import beside
 from modalparts.beside import Beside
 
 ROOT = Path(__file__).resolve().parents[1]
-needs_fork = pytest.mark.skipif(not hasattr(os, "fork") or (os.cpu_count() or 1) < 2, reason="no fork or one core")
+needs_fork = pytest.mark.skipif(not sys.platform.startswith("linux") or (os.cpu_count() or 1) < 2,
+                                reason="forks on Linux with two cores or more")
 
 
 def _fresh(code: str) -> tuple[str, str]:

@@ -2,7 +2,7 @@
 
 The merges of the automatic count's three starts are independent and hold the GIL, so
 threads do not overlap them; a forked child shares every array without copying or pickling
-them and sends back only its (small) result. Used only where it is safe and pays: a POSIX
+them and sends back only its (small) result. Used only where it is safe and pays: Linux's
 fork, at least two usable cores, and no other thread in the process (a fork beside threads
 can copy a lock some thread holds; batch and Dask workers run threads, so they run the
 function in-process). The child's log records are sent back and handled in the parent
@@ -15,6 +15,7 @@ import logging
 import os
 import pickle
 import signal
+import sys
 import threading
 from collections.abc import Callable
 
@@ -32,8 +33,10 @@ def _cores() -> int:
 
 
 def can_fork() -> bool:
-    """Whether :class:`Beside` forks here: POSIX, two cores or more, no other thread."""
-    return ENABLED and hasattr(os, "fork") and _cores() >= 2 and threading.active_count() == 1
+    """Whether :class:`Beside` forks here: Linux (macOS's system libraries are not safe to use in a
+    forked child), two cores or more, no other thread."""
+    return (ENABLED and sys.platform.startswith("linux") and hasattr(os, "fork") and _cores() >= 2
+            and threading.active_count() == 1)
 
 
 class _Capture(logging.Handler):
