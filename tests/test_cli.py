@@ -362,3 +362,23 @@ def test_one_input_writes_where_it_did(tube_file, tmp_path):
     out = tmp_path / "res"
     assert main(["-q", "decompose", str(tube_file), "-o", str(out), *FAST]) == 0
     assert (out / "summary.json").exists()  # -o OUT is the result folder itself
+
+
+def test_result_folders_are_not_inputs(tmp_path):
+    """A pattern that reaches a result written beside the scans skips its parts.ply; a result
+    folder named as the input is one clear error (it gave parts.ply, labels.txt, weights.npy ...)."""
+    from modalparts.batch import expand_inputs
+    from modalparts.errors import InputError
+
+    (tmp_path / "horse.ply").write_text("")
+    result = tmp_path / "horse_parts"
+    result.mkdir()
+    for name in ("parts.ply", "labels.txt", "weights.npy"):
+        (result / name).write_text("")
+    (result / "summary.json").write_text(json.dumps({"files": ["parts.ply", "labels.txt", "weights.npy",
+                                                               "summary.json"]}))
+    (result / "extra.ply").write_text("")  # a file the result does not list is an input
+    got = expand_inputs([str(tmp_path / "**" / "*.ply")])
+    assert [p.name for p in got] == ["horse.ply", "extra.ply"]
+    with pytest.raises(InputError, match="is a modalparts result folder"):
+        expand_inputs([str(result)])

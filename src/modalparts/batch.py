@@ -52,6 +52,21 @@ def _formats() -> tuple[str, ...]:
     return tuple(sorted(set(MESH_FORMATS) | set(POINT_FORMATS)))
 
 
+def _is_result(path: Path) -> bool:
+    """Whether `path` is a file of a modalparts result folder: one of its files' names beside the
+    summary.json that lists it (a pattern such as ``'scans/**/*.ply'`` also meets the parts.ply of
+    the results written beside the scans)."""
+    from .outputs import RESULT_FILES
+
+    summary = path.parent / "summary.json"
+    if path.name not in RESULT_FILES or not summary.is_file():
+        return False
+    try:
+        return path.name in json.loads(summary.read_text()).get("files", ())
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def expand_inputs(items, exclude=None) -> list[Path]:
     """The input files named by `items` (files, folders, glob patterns, ``@list.txt`` files of
     such entries, one a line, relative to the list's folder), absolute, in the order given (a
@@ -75,8 +90,13 @@ def expand_inputs(items, exclude=None) -> list[Path]:
 
     def add_path(path: Path, pattern: bool) -> None:
         if path.is_dir():
+            if _is_result(path / "summary.json"):
+                raise InputError(f"{path} is a modalparts result folder (its summary.json), not inputs: give the "
+                                 "file it was made from")
             found.extend(sorted(p for p in path.iterdir()
                                 if p.is_file() and not p.name.startswith(".") and p.suffix.lower() in formats))
+        elif pattern and _is_result(path):
+            log.info("skipped %s: an output of an earlier result", path)
         elif path.is_file() or not pattern:
             found.append(path)
 
