@@ -429,9 +429,19 @@ def main(argv=None) -> int:
     handler = ProgressBar(sys.stderr) if bar else logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("modalparts: %(message)s"))
     root = logging.getLogger("modalparts")
+    before = (root.handlers[:], root.level, root.propagate)  # put back on return: main() may run in-process
     root.handlers[:] = [handler]
     root.setLevel(level)
     root.propagate = False
+    try:
+        return _command(parser, args)
+    finally:
+        root.handlers[:], root.propagate = before[0], before[2]
+        root.setLevel(before[1])  # (setLevel, not the attribute: the loggers' level cache is cleared)
+
+
+def _command(parser, args) -> int:
+    """`args`' command run: its exit status, errors as one line on stderr."""
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
