@@ -79,12 +79,13 @@ class Beside:
     def result(self):
         if self._pid is None:
             return self._fn()
+        data = None
         try:
-            with os.fdopen(self._fd, "rb") as fh:
-                self._fd = None
+            fd, self._fd = self._fd, None
+            with os.fdopen(fd, "rb") as fh:
                 data = fh.read()
         finally:
-            self._reap()
+            self._reap(stop=data is None)
         if not data:
             return self._fn()
         ok, value, records = pickle.loads(data)
@@ -94,9 +95,12 @@ class Beside:
             raise value
         return value
 
-    def _reap(self):
-        if self._fd is not None:  # interrupted before the answer: stop the child
+    def _reap(self, *, stop: bool):
+        """Wait for the child; with `stop`, kill it first (its answer will not be read)."""
+        if self._fd is not None:
             os.close(self._fd)
+            self._fd = None
+        if stop:
             os.kill(self._pid, signal.SIGKILL)
         os.waitpid(self._pid, 0)
         self._pid = None
@@ -104,7 +108,7 @@ class Beside:
     def __del__(self):  # a result never taken: do not leave the child behind
         if getattr(self, "_pid", None) is not None:
             try:
-                self._reap()
+                self._reap(stop=True)
             except OSError:
                 pass
 

@@ -216,9 +216,10 @@ def _write_pose_files(args, png: Path, glb: Path | None, state, skel, weights, l
     from .render import render_error, render_pose
 
     rest, faces = state["input_points"], state["input_faces"]
-    targets = [png] + ([Path(args.mesh)] if args.mesh else []) + ([glb] if glb else [])
-    for target, suffix, option in zip(targets, [".png"] + [".ply"] * bool(args.mesh) + [".glb"] * bool(glb),
-                                      ["-o"] + ["--mesh"] * bool(args.mesh) + ["--glb"] * bool(glb), strict=True):
+    named = [("-o", png, ".png")] + ([("--mesh", Path(args.mesh), ".ply")] if args.mesh else []) \
+        + ([("--glb", glb, ".glb")] if glb else [])
+    targets = [target for _, target, _ in named]
+    for option, target, suffix in named:
         if target.suffix.lower() != suffix:
             raise InputError(f"cannot write {target}: {option} names a {suffix} file")
         if not target.parent.is_dir():

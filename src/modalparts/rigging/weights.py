@@ -275,7 +275,7 @@ def _on_chain(parents: np.ndarray, order: list, parts: np.ndarray | None = None)
     for j in order:  # parents before children
         if parents[j] >= 0:
             up[j] |= up[parents[j]]
-    Q = np.eye(J)[:, :J] if parts is None else np.eye(int(np.max(parts)) + 1)[np.asarray(parts, np.int64)]
+    Q = np.eye(J) if parts is None else np.eye(int(np.max(parts)) + 1)[np.asarray(parts, np.int64)]
     above = (Q.T @ up @ Q) > 0  # part a has a joint below one of part b
     return (Q @ (above | above.T) @ Q.T) > 0
 
