@@ -22,3 +22,22 @@ def test_scan_sized_mesh_is_subsampled(data_dir):
     assert dec.prepared.subsampled and len(dec.prepared.points) <= 5000
     assert dec.labels.shape == (len(shape.points),)
     assert np.bincount(dec.labels).min() > 0
+
+
+def test_the_cow_rig_swings_its_front_legs_from_the_shoulders(data_dir):
+    """Issue 20: the artist's cow poses 2 and 3 swing a front leg from the shoulder, which the
+    chest's part holds (its cut is at the knee). Fitted by our rig's LBS, both came out 3.1% and
+    3.5% of the diagonal off while the rig had only the roots that thickness grows; the chest's
+    own split gives the upper front legs roots of their own."""
+    from modalparts.rigging.skinning import fit_skinned_transforms, pose_vertices
+
+    folder = data_dir / "rigs" / "cow"
+    shape = load(folder / "cow.obj")
+    dec = decompose(shape)
+    w = np.asarray(dec.skin_weights, np.float64)
+    diag = np.linalg.norm(np.ptp(shape.points, axis=0))
+    for k in (2, 3):
+        posed = load(folder / "poses" / f"cow-{k}.obj").points
+        T = fit_skinned_transforms(shape.points, posed, w)
+        error = np.linalg.norm(pose_vertices(shape.points, w, T) - posed, axis=1) / diag
+        assert error.max() < 0.03, (k, error.max())

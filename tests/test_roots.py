@@ -68,3 +68,68 @@ def test_the_rig_hangs_the_limb_from_its_root_and_the_root_from_the_body():
     assert [j["part"] for j in joints] == [0, 1, 0] and joints[2]["name"] == "part_0_1"
     _, plain = rig(points, W, U, np.ones(8), labels, n_fields=8)  # without the thickness: a bone per part
     assert plain.parts is None and plain.parents.tolist() == [-1, 0]
+
+
+def _thick_root(labels):
+    """The thickness of a limb whose stretch inside the body is as thick as the body (a cow's upper
+    front leg in its chest): no neck at the cut, so no root grows by thickness."""
+    return np.where(labels == 1, 0.1, 0.5)
+
+
+def test_a_split_of_the_body_gives_the_root_that_thickness_cannot():
+    points, W, _, labels = _body_and_limb()
+    t = _thick_root(labels)
+    stretch = (labels == 0) & (points[:, 0] > 0.45)
+
+    def split(part):
+        assert part == 0
+        return np.where(labels == 0, stretch.astype(np.int64), -1)
+
+    _, part_of, _ = limb_roots(labels, W, t, min_size=10)
+    assert part_of.tolist() == [0, 1]  # no neck: no root grown
+    regions, part_of, limb_of = limb_roots(labels, W, t, min_size=10, split=split)
+    assert part_of.tolist() == [0, 1, 0] and limb_of.tolist() == [-1, -1, 1]
+    assert np.array_equal(regions == 2, stretch)
+
+
+def test_no_root_from_the_split_piece_that_is_most_of_the_part_or_touches_two_limbs():
+    points, W, _, labels = _body_and_limb()
+    t = _thick_root(labels)
+    stretch = (labels == 0) & (points[:, 0] > 0.45)
+    # the piece at the limb is the part's largest (the ball split in two smaller ones): the body, not a root
+    pieces = np.where(stretch, 0, np.where(points[:, 0] < 0, 1, 2))
+    assert np.argmax(np.bincount(pieces[labels == 0])) == 0 and stretch.sum() < (labels == 0).sum() // 2
+    regions, part_of, _ = limb_roots(labels, W, t, min_size=10, split=lambda part: np.where(labels == 0, pieces, -1))
+    assert part_of.tolist() == [0, 1]
+    # a second limb leaves the ball at -x; one piece holding both limbs' boundaries is neither's root
+    two = labels.copy()
+    two[(labels == 0) & (points[:, 0] < -0.35)] = 2
+    t2 = np.where(two == 2, 0.1, t)
+    both = (two == 0) & ((points[:, 0] > 1.0) | (points[:, 0] < -0.3))
+    regions, part_of, _ = limb_roots(two, W, t2, min_size=10,
+                                     split=lambda part: np.where(two == 0, both.astype(np.int64), -1))
+    assert part_of.tolist() == [0, 1, 2]
+
+
+def test_nothing_hangs_from_a_limb_root_but_its_limb():
+    """Three regions around one point: 1 and 2 overlap most, so Eq. 16's tree joins them; with 1 a
+    closed limb root (bonded to 0), 2 hangs from 0 instead."""
+    from modalparts.rigging.skeleton import skeleton
+
+    rng = np.random.default_rng(0)
+    points = np.c_[rng.uniform(-1, 1, (3000, 2)), np.zeros(3000)]
+    angle = np.arctan2(points[:, 1], points[:, 0])
+    labels = np.digitize(angle, [-np.pi / 3, np.pi / 3]).astype(np.int64)  # three sectors
+    _, nn = cKDTree(points).query(points, 9)
+    rows = np.repeat(np.arange(len(points)), 8)
+    W = sp.csr_matrix((np.ones(len(rows)), (rows, nn[:, 1:].ravel())), shape=(len(points),) * 2)
+    W = ((W + W.T) > 0).astype(float)
+    weights = np.eye(3)[labels] + 0.01
+    weights[:, 1] += 0.5 * (labels == 2)  # 1 and 2 blend most
+    weights /= weights.sum(axis=1, keepdims=True)
+    free = skeleton(points, labels, weights, labels, W, bonds=np.array([[0, 1]]))
+    closed = skeleton(points, labels, weights, labels, W, bonds=np.array([[0, 1]]), closed=np.array([1]))
+    tree = {tuple(sorted((j, int(p)))) for j, p in enumerate(free.parents) if p >= 0}
+    assert (1, 2) in tree
+    tree = {tuple(sorted((j, int(p)))) for j, p in enumerate(closed.parents) if p >= 0}
+    assert tree == {(0, 1), (0, 2)}

@@ -144,6 +144,24 @@ def _labelled(points: np.ndarray, labels: np.ndarray) -> np.ndarray:
     return out
 
 
+def _part_splitter(ops, points: np.ndarray, U: np.ndarray, W: sp.spmatrix, labels: np.ndarray, n_fields: int,
+                   forms, min_size: int):
+    """``split(part)`` for :func:`modalparts.rigging.roots.limb_roots`: Sec. 6.3's split of one
+    part with its own fields (:func:`modalparts.segmentation.hierarchy.refine_part`, its own count,
+    one Lloyd start), pieces under `min_size` merged into their neighbours."""
+    lengths = []
+
+    def split(part: int) -> np.ndarray:
+        if not lengths:
+            lengths.append(_lengths(points, W))
+        region = labels == part
+        own = None if forms is None else (forms[0][part], forms[1][part])
+        sub, _ = refine_part(ops, points, U, region, W, lengths[0], cluster_modes=n_fields, forms=own, restarts=False)
+        return merge_small_parts(sub, W, min_size)
+
+    return split
+
+
 def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels: np.ndarray, *,
         n_fields: int = 20, ops=None, timings: dict | None = None,
         forms: tuple[np.ndarray, np.ndarray] | None = None, data=None,
@@ -163,19 +181,21 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
     """
     t = time.perf_counter()
     ops = arap_operators(points, W) if ops is None else ops
-    part_of, bonds = None, None
+    part_of, bonds, closed = None, None, None
+    nc = min(n_fields, U.shape[1])
     if thickness is not None and labels.max() >= 0:
-        regions, part_of, limb_of = limb_roots(labels, W, thickness, min_size=_min_part_size(len(points)))
+        min_size = _min_part_size(len(points))
+        regions, part_of, limb_of = limb_roots(labels, W, thickness, min_size=min_size,
+                                               split=_part_splitter(ops, points, U, W, labels, nc, forms, min_size))
         if forms is not None:
             forms = update_forms(ops, U, *forms, labels, regions)
-        labels, bonds = regions, root_bonds(part_of, limb_of)
+        labels, bonds, closed = regions, root_bonds(part_of, limb_of), np.flatnonzero(limb_of >= 0)
     J = int(labels.max()) + 1
-    nc = min(n_fields, U.shape[1])
     data = fit_data(points, U[:, :nc], a[:nc]) if data is None else data
     sup = kernels_and_supports(local_errors(data, fit_parts(data, labels, J)), labels, W)
     weights = association_weights(ops, points, U, labels, sup, W, n_fields=nc, forms=forms)
     t1 = time.perf_counter()
-    skel = skeleton(points, labels, weights, sup.kernel, W, bonds=bonds)
+    skel = skeleton(points, labels, weights, sup.kernel, W, bonds=bonds, closed=closed)
     if len(bonds if bonds is not None else ()):  # some part holds a limb root
         skel = dataclasses.replace(skel, parts=part_of)
     t2 = time.perf_counter()

@@ -10,8 +10,11 @@ thickness along the boundary of B with L are at least `ratio` times below B's
 median, the points of B nearest that boundary that reach it through points
 thinner than the geometric mean of B's median and the boundary's become a bone
 region of their own, between B's bone and L's (a thigh between the body and the
-lower leg). The parts stay as they are; only the rig has the
-extra joints (docs/DESIGN.md, "Joints at limb roots").
+lower leg). Where B's own split (Sec. 6.3, with the fields optimized for B) puts
+its side of the boundary with L in a piece of its own, that piece is the root
+instead: the split finds a shoulder that no thickness contrast shows (a cow's
+upper front leg is as thick as its chest). The parts stay as they are; only the
+rig has the extra joints (docs/DESIGN.md, "Joints at limb roots").
 """
 
 from __future__ import annotations
@@ -79,8 +82,8 @@ def _connected(mask: np.ndarray, graph: sp.csr_matrix) -> bool:
 
 
 def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *, min_size: int,
-               ratio: float = RATIO) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The rig's bone regions: the parts, and a limb root in a part wherever a neighbour leaves it through a neck.
+               ratio: float = RATIO, split=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rig's bone regions: the parts, and a limb root in a part wherever a thinner neighbour leaves it.
 
     Parameters
     ----------
@@ -88,7 +91,13 @@ def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *,
     graph : (n, n) sparse   their neighbourhood graph
     thickness : (n,) float64   local thickness (:func:`modalparts.segmentation.thickness.local_thickness`)
     min_size : int   a root region of fewer points is not made
-    ratio : float   how much thinner than the part's median the limb's and the boundary's must be
+    ratio : float   how much thinner than the part's median the limb's (and, for a root grown by
+        thickness, the boundary's) must be
+    split : callable or None
+        ``split(part)``: that part's own split into pieces, ``(n,)`` int64 (-1 outside the part). A
+        limb's root is then the piece holding most of the part's side of their boundary, unless that
+        piece is the part's largest or also touches another limb; where there is none, the root grown
+        by thickness.
 
     Returns
     -------
@@ -98,28 +107,57 @@ def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *,
     """
     labels = np.asarray(labels, np.int64)
     K = int(labels.max()) + 1
-    g = sp.coo_matrix(graph)
     csr = sp.csr_matrix(graph)
     log_t = np.log(np.asarray(thickness, np.float64))
     median = part_medians(labels, log_t, K)
     size = np.bincount(labels[labels >= 0], minlength=K)
-    B, L, pts, pair = _boundaries(labels, g)
+    B, L, pts, pair = _boundaries(labels, sp.coo_matrix(graph))
     neck = np.array([np.median(log_t[pts[pair == q]]) for q in range(len(B))])
+    thinner = median[B] - median[L] >= np.log(ratio)
+    necked = thinner & (median[B] - neck >= np.log(ratio))
     regions, part_of, limb_of = labels.copy(), list(range(K)), [-1] * K
-    limbs = np.flatnonzero((median[B] - median[L] >= np.log(ratio)) & (median[B] - neck >= np.log(ratio)))
-    for b in np.unique(B[limbs]).tolist():
-        mine = limbs[B[limbs] == b]  # in the order of L
-        inside = labels == b
-        nearest = _nearest_boundary(inside, [pts[pair == q] for q in mine], csr)
-        for k, q in enumerate(mine.tolist()):
-            root = _root_region(inside & (nearest == k), log_t < 0.5 * (median[b] + neck[q]), pts[pair == q], csr)
-            n_root = int(root.sum())
-            if n_root < min_size or n_root > size[b] // 2 or not _connected((regions == b) & ~root, csr):
-                continue
-            regions[root] = len(part_of)
-            part_of.append(b)
-            limb_of.append(int(L[q]))
+
+    def add(b: int, limb: int, root: np.ndarray) -> bool:
+        n_root = int(root.sum())
+        if n_root < min_size or n_root > size[b] // 2 or not _connected((regions == b) & ~root, csr):
+            return False
+        regions[root] = len(part_of)
+        part_of.append(b)
+        limb_of.append(int(limb))
+        return True
+
+    for b in np.unique(B[thinner]).tolist():
+        mine = np.flatnonzero(thinner & (B == b))  # in the order of L
+        found = set()
+        if split is not None and size[b] >= 2 * min_size:
+            for k, root in _split_roots(split(b), [pts[pair == q] for q in mine]).items():
+                if add(b, L[mine[k]], root):
+                    found.add(int(mine[k]))
+        grown = [q for q in np.flatnonzero(necked & (B == b)).tolist() if q not in found]
+        if not grown:
+            continue
+        nearest = _nearest_boundary(labels == b, [pts[pair == q] for q in grown], csr)
+        for k, q in enumerate(grown):
+            thin = log_t < 0.5 * (median[b] + neck[q])
+            add(b, L[q], _root_region((regions == b) & (nearest == k), thin, pts[pair == q], csr))
     return regions, np.asarray(part_of, np.int64), np.asarray(limb_of, np.int64)
+
+
+def _split_roots(pieces: np.ndarray, seeds: list) -> dict:
+    """For each point set of `seeds` (a limb's boundary, in the split part), the piece of `pieces`
+    holding most of it, ``{index: (n,) bool}``, where that piece is not the part's largest, holds at
+    least half of the set and no point of another set."""
+    n = int(pieces.max()) + 1
+    if n < 2:
+        return {}
+    core = int(np.argmax(np.bincount(pieces[pieces >= 0], minlength=n)))
+    touch = np.array([np.bincount(pieces[s][pieces[s] >= 0], minlength=n) for s in seeds])
+    out = {}
+    for k, c in enumerate(touch):
+        s = int(np.argmax(c))
+        if s != core and 2 * c[s] >= len(seeds[k]) and not np.delete(touch[:, s], k).any():
+            out[k] = pieces == s
+    return out
 
 
 def root_bonds(part_of: np.ndarray, limb_of: np.ndarray) -> np.ndarray:

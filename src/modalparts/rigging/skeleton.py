@@ -165,10 +165,12 @@ def _tip_centres(points: np.ndarray, labels: np.ndarray, heads: np.ndarray, pare
     return _barycentres(points, labels, r >= reach[labels] - depth[labels], J)[0]
 
 
-def _patch_tree(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, g: sp.coo_matrix, J: int, bonds):
+def _patch_tree(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, g: sp.coo_matrix, J: int, bonds,
+                closed=None):
     """The patch graph (parts adjacent along `g`) and its minimum spanning tree under Eq. 16:
     ``(T (J, J) symmetric, ea, eb, ew (E,) the adjacent pairs and their weights, bary (E, 3)
-    the barycentres of their boundaries)``; the pairs of `bonds` cost less than any other."""
+    the barycentres of their boundaries)``; the pairs of `bonds` cost less than any other, and the
+    other pairs of a `closed` part more than any other."""
     a, b = labels[g.row], labels[g.col]
     cross = a < b
     mid = 0.5 * (points[g.row[cross]] + points[g.col[cross]])
@@ -183,13 +185,16 @@ def _patch_tree(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, g: 
     ew = 1.0 / np.maximum(overlap, 1e-12 * max(float(overlap.max(initial=0.0)), 1e-300))
     if bonds is not None and len(bonds) and len(ukey):
         pairs = np.sort(np.asarray(bonds, np.int64).reshape(-1, 2), axis=1)
-        ew[np.isin(ukey, pairs[:, 0] * J + pairs[:, 1])] = 1e-9 * ew.min()
+        bonded = np.isin(ukey, pairs[:, 0] * J + pairs[:, 1])
+        if closed is not None:  # taken only where nothing else joins the tree
+            ew[(np.isin(ea, closed) | np.isin(eb, closed)) & ~bonded] = 1e9 * ew.max()
+        ew[bonded] = 1e-9 * ew.min()
     T = csgraph.minimum_spanning_tree(sp.coo_matrix((ew, (ea, eb)), shape=(J, J)).tocsr())
     return (T + T.T).tocsr(), ea, eb, ew, bary
 
 
 def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel: np.ndarray,
-             graph: sp.spmatrix, *, bonds: np.ndarray | None = None) -> Skeleton:
+             graph: sp.spmatrix, *, bonds: np.ndarray | None = None, closed: np.ndarray | None = None) -> Skeleton:
     """Patch graph, its MST (Eq. 16) and the joint hierarchy.
 
     Parameters
@@ -201,6 +206,8 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
     graph : (N, N) sparse   neighbourhood graph
     bonds : (P, 2) int64 or None   adjacent parts the tree must join (a limb root's to its part and
         its limb, :func:`modalparts.rigging.roots.root_bonds`): their edges go first
+    closed : (R,) int64 or None   parts joined only by their `bonds` where the tree allows (the limb
+        roots: body, root, limb, and nothing else hangs from a root)
 
     Returns
     -------
@@ -215,7 +222,7 @@ def skeleton(points: np.ndarray, labels: np.ndarray, weights: np.ndarray, kernel
     empty = cnt == 0
     nodes[empty] = _barycentres(points, labels, np.ones(len(labels), bool), J)[0][empty]
     g = sp.coo_matrix(graph)
-    T, ea, eb, ew, bary = _patch_tree(points, labels, weights, g, J, bonds)
+    T, ea, eb, ew, bary = _patch_tree(points, labels, weights, g, J, bonds, closed)
     joint_at = {(int(x), int(y)): bary[i] for i, (x, y) in enumerate(zip(ea, eb, strict=True))}
     # roots: the mass centroid of each component's tree (a forest: one root per piece); the largest's is the main
     n_comp, comp = csgraph.connected_components(T, directed=False)
