@@ -144,19 +144,15 @@ def _labelled(points: np.ndarray, labels: np.ndarray) -> np.ndarray:
     return out
 
 
-def _part_splitter(ops, points: np.ndarray, U: np.ndarray, W: sp.spmatrix, labels: np.ndarray, n_fields: int,
-                   forms, min_size: int):
+def _part_splitter(ops, points: np.ndarray, U: np.ndarray, W: sp.spmatrix, lengths: sp.csr_matrix,
+                   labels: np.ndarray, n_fields: int, forms, min_size: int):
     """``split(part)`` for :func:`modalparts.rigging.roots.limb_roots`: Sec. 6.3's split of one
     part with its own fields (:func:`modalparts.segmentation.hierarchy.refine_part`, its own count,
     one Lloyd start), pieces under `min_size` merged into their neighbours."""
-    lengths = []
-
     def split(part: int) -> np.ndarray:
-        if not lengths:
-            lengths.append(_lengths(points, W))
-        region = labels == part
         own = None if forms is None else (forms[0][part], forms[1][part])
-        sub, _ = refine_part(ops, points, U, region, W, lengths[0], cluster_modes=n_fields, forms=own, restarts=False)
+        sub, _ = refine_part(ops, points, U, labels == part, W, lengths, cluster_modes=n_fields, forms=own,
+                             restarts=False)
         return merge_small_parts(sub, W, min_size)
 
     return split
@@ -165,18 +161,19 @@ def _part_splitter(ops, points: np.ndarray, U: np.ndarray, W: sp.spmatrix, label
 def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels: np.ndarray, *,
         n_fields: int = 20, ops=None, timings: dict | None = None,
         forms: tuple[np.ndarray, np.ndarray] | None = None, data=None,
-        thickness: np.ndarray | None = None) -> tuple[np.ndarray, Skeleton]:
+        thickness: np.ndarray | None = None, lengths: sp.csr_matrix | None = None) -> tuple[np.ndarray, Skeleton]:
     """Association weights (Sec. 7.1) and skeleton (Sec. 7.2) of a decomposition's analysis points.
 
-    With the local `thickness` ``(n,)``, a part gets one more bone for each limb that leaves
-    it through a neck (:func:`modalparts.rigging.roots.limb_roots`: a thigh between the body
-    and the lower leg); the skeleton's ``parts`` say which part each joint lies in, and each
-    joint's blend zone is as wide as its neck (:func:`modalparts.rigging.weights.neck_blend`).
+    With the local `thickness` ``(n,)``, a part gets one more bone for each thinner limb that
+    leaves it, where the part's own split or a neck shows its root
+    (:func:`modalparts.rigging.roots.limb_roots`: a thigh between the body and the lower leg);
+    the skeleton's ``parts`` say which part each joint lies in, and each joint's blend zone is
+    as wide as its neck (:func:`modalparts.rigging.weights.neck_blend`).
     Kernels and supports are those of the bone regions, from the errors of the
     `n_fields` lowest modes (the ones that drive the clustering). Seconds of
     each stage go to `timings` (keys ``weights``, ``skeleton``) when given;
-    `forms` are the parts' reduced matrices and `data` the :func:`fit_data` of
-    the `n_fields` lowest modes, if already known.
+    `forms` are the parts' reduced matrices, `data` the :func:`fit_data` of
+    the `n_fields` lowest modes and `lengths` the graph's edge lengths, if already known.
     Returns ``(weights (n, J), Skeleton)``, a column per joint.
     """
     t = time.perf_counter()
@@ -185,8 +182,9 @@ def rig(points: np.ndarray, W: sp.spmatrix, U: np.ndarray, a: np.ndarray, labels
     nc = min(n_fields, U.shape[1])
     if thickness is not None and labels.max() >= 0:
         min_size = _min_part_size(len(points))
-        regions, part_of, limb_of = limb_roots(labels, W, thickness, min_size=min_size,
-                                               split=_part_splitter(ops, points, U, W, labels, nc, forms, min_size))
+        lengths = _lengths(points, W) if lengths is None else lengths
+        split = _part_splitter(ops, points, U, W, lengths, labels, nc, forms, min_size)
+        regions, part_of, limb_of = limb_roots(labels, W, thickness, min_size=min_size, split=split)
         if forms is not None:
             forms = update_forms(ops, U, *forms, labels, regions)
         labels, bonds, closed = regions, root_bonds(part_of, limb_of), np.flatnonzero(limb_of >= 0)
@@ -414,7 +412,8 @@ def _rig_stage(st: _Stage, point_labels: np.ndarray, forms, forms_labels) -> tup
     if forms is not None:  # only the points whose part changed since are recomputed
         forms = update_forms(st.ops, st.modes.vectors, *forms, forms_labels, point_labels)
     pw, skel = rig(st.prep.points, st.W, st.modes.vectors, st.a, point_labels, n_fields=st.nc, ops=st.ops,
-                   timings=st.timings, forms=forms, data=st.data, thickness=st.crease_cut()["thickness"])
+                   timings=st.timings, forms=forms, data=st.data, thickness=st.crease_cut()["thickness"],
+                   lengths=st.lengths)
     skin = _skin(pw, st.prep.points, st.prep.vertex_map, st.shape.points, st.prep.subsampled)
     st.timings["rig"] = time.perf_counter() - t
     log.info("rig: weights and %d-joint skeleton in %.2f s", len(skel.parents), st.timings["rig"])

@@ -24,7 +24,7 @@ from ..analysis.articulation import eigen_groups, group_end, participation
 from ..analysis.energy import ArapOperators, local_rigidity
 from ..analysis.rigid_fit import fit_data, nonrigid_fraction
 from .clustering import cluster, label_pairs
-from .local_modes import LocalFields, local_fields, part_forms, reduced_eigenproblem, region_fields
+from .local_modes import LocalFields, fields_at, local_fields, part_forms, reduced_eigenproblem, region_fields
 
 __all__ = ["Node", "refine_part", "hierarchical_refinement", "merge_rigid_neighbours", "nonrigid_fields",
            "relabel_leaves", "settle_count", "smallest_kappa", "softest_participation", "split_gain"]
@@ -149,8 +149,7 @@ def softest_participation(ops: ArapOperators, points: np.ndarray, U: np.ndarray,
     m = group_end(kappa, n_fields)
     g = eigen_groups(kappa[:m])
     idx = np.flatnonzero(region)
-    on_region = np.take(U.reshape(ops.n, 3, -1), idx, axis=0).reshape(3 * len(idx), -1) @ X[:, :m]
-    kept = np.flatnonzero(nonrigid_fraction(points[idx], on_region, g) >= rigid_share)
+    kept = np.flatnonzero(nonrigid_fraction(points[idx], fields_at(U, idx, X[:, :m]), g) >= rigid_share)
     if not len(kept):
         return None
     first = kept[g[kept] == g[kept[0]]]  # the softest kept field's eigenspace

@@ -31,7 +31,8 @@ import scipy.sparse as sp
 from ..analysis.articulation import articulation, group_end
 from ..analysis.energy import ArapOperators
 
-__all__ = ["LocalFields", "part_forms", "update_forms", "reduced_eigenproblem", "local_fields", "region_fields"]
+__all__ = ["LocalFields", "part_forms", "update_forms", "reduced_eigenproblem", "local_fields", "region_fields",
+           "fields_at"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -209,5 +210,10 @@ def region_fields(ops: ArapOperators, U: np.ndarray, region: np.ndarray, X: np.n
         return Z.reshape(3 * n, M)
     idx = np.flatnonzero(reach)
     Z = np.zeros((n, 3, M))
-    Z[idx] = (np.take(U.reshape(n, 3, -1), idx, axis=0).reshape(3 * len(idx), -1) @ X).reshape(-1, 3, M)
+    Z[idx] = fields_at(U, idx, X).reshape(-1, 3, M)
     return Z.reshape(3 * n, M)
+
+
+def fields_at(U: np.ndarray, idx: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``U X`` on the points `idx` only, ``(3 len(idx), M)``: their rows of `U` ``(3N, K)`` gathered first."""
+    return np.take(U.reshape(len(U) // 3, 3, -1), idx, axis=0).reshape(3 * len(idx), -1) @ X
