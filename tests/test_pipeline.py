@@ -5,6 +5,7 @@ import pytest
 
 from modalparts import InputError, Shape, decompose
 from modalparts.analysis.modes import available_backends
+from modalparts.evaluation.metrics import rand_distance
 from modalparts.segmentation.merge import OVERSEGMENTS
 
 from shapes import agreement, capsule_chain, limb_star, rigid_motion
@@ -218,8 +219,20 @@ def test_the_automatic_count_keeps_the_medoid_of_its_starts():
     assert len(auto.clustering.seeds) == auto.clustering.n_parts
     assert np.all(auto.clustering.labels[auto.clustering.seeds] == np.arange(auto.clustering.n_parts))
     assert sum(1 for node in auto.hierarchy if node["part"] >= 0) == auto.n_parts
-    given = decompose(shape, n_modes=30, rigging=False, initial_parts=12)
-    assert given.clustering.n_parts == 12 and given.error_curve["counts"][-1] == 12
+    given = decompose(shape, n_modes=30, rigging=False, initial_parts=20)
+    assert given.clustering.n_parts == 20 and given.error_curve["counts"][-1] == 20
+
+
+def test_a_start_below_the_over_segmentation_is_split_before_the_merge():
+    """`initial_parts` under OVERSEGMENTS: its parts are split with their own fields (Sec. 6.3) up to
+    the over-segmentations the merge needs, so 2 parts to start from end as the default does (the
+    merge used to start from the 2 and keep them)."""
+    p, f, lab = capsule_chain(4)
+    auto = decompose(Shape(p, f), rigging=False)
+    few = decompose(Shape(p, f), initial_parts=2, rigging=False)
+    assert auto.n_parts == few.n_parts == 4
+    assert rand_distance(few.labels, auto.labels) <= 0.05
+    assert few.clustering.n_parts in OVERSEGMENTS and few.error_curve["counts"][-1] == 2
 
 
 def test_initial_parts_needs_the_hierarchy():

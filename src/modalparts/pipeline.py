@@ -30,7 +30,7 @@ from .rigging.roots import limb_roots, root_bonds
 from .rigging.skeleton import Skeleton, skeleton
 from .rigging.weights import association_weights, neck_blend
 from .segmentation.boundary import Supports, kernels_and_supports, optimize_boundaries
-from .segmentation.clustering import Clustering, best_points, cluster, merge_slivers, merge_small_parts
+from .segmentation.clustering import Clustering, best_points, cluster, lloyd, merge_slivers, merge_small_parts
 from .segmentation.creases import crease_normals, edge_capacities, snap_to_creases
 from .segmentation.hierarchy import hierarchical_refinement, refine_part, relabel_leaves, settle_count
 from .segmentation.local_modes import part_forms, update_forms
@@ -144,16 +144,28 @@ def _labelled(points: np.ndarray, labels: np.ndarray) -> np.ndarray:
     return out
 
 
+def _region_splitter(ops, points: np.ndarray, U: np.ndarray, W: sp.spmatrix, lengths: sp.csr_matrix,
+                     n_fields: int, min_size: int):
+    """``split(region, forms=None)``: Sec. 6.3's split of one region ``(n,) bool`` with its own
+    fields (:func:`modalparts.segmentation.hierarchy.refine_part`, its own count, one Lloyd
+    start), pieces under `min_size` merged into their neighbours; labels on the region, -1 elsewhere."""
+    def split(region: np.ndarray, forms=None, max_parts: int = 6) -> np.ndarray:
+        sub, _ = refine_part(ops, points, U, region, W, lengths, cluster_modes=n_fields, forms=forms,
+                             max_parts=max_parts, restarts=False)
+        return merge_small_parts(sub, W, min_size)
+
+    return split
+
+
 def _part_splitter(ops, points: np.ndarray, U: np.ndarray, W: sp.spmatrix, lengths: sp.csr_matrix,
                    labels: np.ndarray, n_fields: int, forms, min_size: int):
-    """``split(part)`` for :func:`modalparts.rigging.roots.limb_roots`: Sec. 6.3's split of one
-    part with its own fields (:func:`modalparts.segmentation.hierarchy.refine_part`, its own count,
-    one Lloyd start), pieces under `min_size` merged into their neighbours."""
+    """``split(part)`` for :func:`modalparts.rigging.roots.limb_roots`: :func:`_region_splitter`
+    on one part of `labels` (its reduced matrices taken from `forms` where known)."""
+    split_region = _region_splitter(ops, points, U, W, lengths, n_fields, min_size)
+
     def split(part: int) -> np.ndarray:
         own = None if forms is None else (forms[0][part], forms[1][part])
-        sub, _ = refine_part(ops, points, U, labels == part, W, lengths, cluster_modes=n_fields, forms=own,
-                             restarts=False)
-        return merge_small_parts(sub, W, min_size)
+        return split_region(labels == part, own)
 
     return split
 
@@ -225,7 +237,8 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     initial_parts : int or None, default=None
         Sec. 5's count: the over-segmentation the merge starts from (``"support"``; default: each
         of :data:`modalparts.segmentation.merge.OVERSEGMENTS`, their merges' medoid kept, or with
-        `n_parts` the first of them), or the hierarchy's start (``"knee"``).
+        `n_parts` the first of them; fewer than those are first split up to them by Sec. 6.3, so
+        the merge ends near the same parts from any start), or the hierarchy's start (``"knee"``).
     max_parts : int, default=20   largest count the knee is looked for among (``"knee"``)
     neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"
     radius : float or None   ball radius of ``"radius"`` (default: from the point spacing)
@@ -628,6 +641,9 @@ def _support_parts(st: _Stage, cl, params: dict):
     cost = edge_capacities(P, cut["normals"], cut["edges"], thickness=cut["thickness"])
     bm = boundary_measures(P, cut["edges"], cost, cut["thickness"], cut["normals"])
     starts = _starts(cl, int(st.modes.n_components), params)
+    counts = sorted({_oversegment(c, int(st.modes.n_components), params) for c in OVERSEGMENTS})
+    if params.get("initial_parts") is not None and params["n_parts"] is None and cl.n_parts < counts[0]:
+        starts = _split_start(st, cl.labels, counts)
     # Sec. 6.2 on the first start only: the others merge from their Sec. 5 boundaries (moved onto
     # the creases), which costs less and makes them differ more (docs/DESIGN.md, "Several starts");
     # those others run beside the first on another core where one is free (modalparts.beside)
@@ -648,6 +664,47 @@ def _support_parts(st: _Stage, cl, params: dict):
     if count != cl.n_parts:
         cl = _clustering_at(st.data, cl, count, start)
     return labels, boundary, merge_tree(len(leaf_sizes), merges, leaf_sizes, labels), None, None, cl
+
+
+def _split_start(st: _Stage, labels: np.ndarray, counts) -> list:
+    """A start of fewer parts than the merge needs, grown by Sec. 6.3: round after round, every
+    part (largest first) split with its own fields (:func:`_region_splitter`, never past the next
+    of `counts`) until none splits or the largest of `counts` is reached. Returns ``[(count, (n,)
+    labels)]``, the split at each of `counts` (or where it stopped), relaxed by Lloyd on the whole
+    shape as the sweep's counts are; so the merge, not the start, decides the count
+    (docs/DESIGN.md, "A start you give is split before the merge")."""
+    split = _region_splitter(st.ops, st.prep.points, st.modes.vectors, st.W, st.lengths, st.nc,
+                             _min_part_size(len(labels)))
+    labels = labels.copy()
+    whole = np.zeros(len(labels), bool)  # points of parts that did not split
+    first = n = int(labels.max()) + 1
+    pending, reached = sorted(counts), []
+    while pending:
+        sizes = np.bincount(labels[~whole & (labels >= 0)], minlength=n)
+        todo = np.flatnonzero(sizes)[np.argsort(-sizes[sizes > 0], kind="stable")]
+        if not len(todo):
+            break
+        for p in todo:
+            region = labels == p
+            sub = split(region, max_parts=min(6, pending[0] - n + 1))
+            if sub.max() < 1:
+                whole |= region
+                continue
+            labels[sub > 0] = n + sub[sub > 0] - 1
+            n += int(sub.max())
+            if n >= pending[0]:
+                reached.append((n, labels.copy()))
+                pending = [c for c in pending if c > n]
+                if not pending:
+                    break
+    if pending and (not reached or reached[-1][0] < n):  # no part splits any more: the split as it ended
+        reached.append((n, labels))
+    log.info("merge: the start of %d parts split into %s", first, ", ".join(str(c) for c, _ in reached))
+    out = []
+    for c, lab in reached:
+        seeds = best_points(lab, assigned_errors(st.data, fit_parts(st.data, lab, c), lab))
+        out.append((c, lloyd(st.data, lab, seeds, st.W)[0]))
+    return out
 
 
 def _starts(cl, n_comp: int, params: dict) -> list:
