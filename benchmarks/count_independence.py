@@ -1,9 +1,11 @@
 """Independence from the initial part count (the paper's Fig. 8b): start from 5 and from 12 parts.
 
     python benchmarks/count_independence.py [--data ../shared/data] [--models horse 1] [--counts 5 12]
-                                            [--markdown PATH]
+                                            [--hierarchy-only] [--markdown PATH]
 
-Models: ``horse`` (``DATA/poses/horse/1.obj``), a PSB id (``DATA/psb-dev/off/<id>.off``) or a mesh path;
+Models: ``horse`` (``DATA/poses/horse/1.obj``), a PSB id (``DATA/psb-dev/off/<id>.off``), ``psb-wide/<id>``,
+a file of ``DATA/meshes`` (``horse-48k.ply``), a mesh path, or ``psb-wide``: the first two ids of each
+category of ``DATA/psb-wide/ids.txt`` (the 20 models of ``invariance.py``);
 default the horse and PSB model 1. For each model and each setting, boundary optimization alone
 (``hierarchy=False``) and boundary optimization plus hierarchical refinement of every part
 (``hierarchy=True``, Sec. 6.3), ``modalparts.decompose`` runs once per initial count (``initial_parts``
@@ -27,6 +29,7 @@ from pathlib import Path
 import modalparts as mp
 from modalparts.evaluation.metrics import rand_distance
 
+from invariance import first_ids
 from options import add_flags, given
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -38,11 +41,22 @@ def say(text: str) -> None:
     sys.stderr.flush()
 
 
+def expanded(data: Path, model: str) -> list:
+    """`model` as tokens of :func:`model_path`: ``psb-wide`` is the first two ids of each category."""
+    if model != "psb-wide":
+        return [t for t in model.split(",") if t]
+    return [f"psb-wide/{i}" for i in first_ids(data, 2)]
+
+
 def model_path(data: Path, token: str) -> tuple[str, Path]:
     if (data / "poses" / token / "1.obj").exists():
         return token, data / "poses" / token / "1.obj"
     if token.isdigit():
         return f"psb{token}", data / "psb-dev" / "off" / f"{token}.off"
+    if token.startswith("psb-wide/") and token.split("/", 1)[1].isdigit():
+        return f"wide{token.split('/', 1)[1]}", data / "psb-wide" / "off" / f"{token.split('/', 1)[1]}.off"
+    if (data / "meshes" / token).exists():
+        return Path(token).stem, data / "meshes" / token
     return Path(token).stem, Path(token)
 
 
@@ -52,6 +66,8 @@ def main(argv=None) -> None:
     ap.add_argument("--models", nargs="+", default=["horse", "1"])
     ap.add_argument("--counts", nargs=2, type=int, default=[5, 12], metavar=("FEW", "MANY"))
     ap.add_argument("--markdown", type=Path, default=None)
+    ap.add_argument("--hierarchy-only", action="store_true",
+                    help="only the runs with the hierarchy (initial_parts), the ones the target is about")
     add_flags(ap, ["creases"])  # the hierarchy runs both ways
     args = ap.parse_args(argv)
     opts = given(args, ["creases"])
@@ -63,12 +79,12 @@ def main(argv=None) -> None:
              f"total s ({few} / {many}) | <= {TARGET:g} |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     results = []
-    for token in (t for m in args.models for t in m.split(",") if t):
+    for token in (t for m in args.models for t in expanded(args.data, m)):
         name, path = model_path(args.data, token)
         if not path.exists():
             raise SystemExit(f"count_independence.py: no {path}")
         shape = mp.load(path)
-        for hierarchy in (False, True):
+        for hierarchy in (True,) if args.hierarchy_only else (False, True):
             decs = []
             for n in (few, many):
                 say(f"[{name}] hierarchy={hierarchy} n_parts={n} ...")
@@ -88,6 +104,10 @@ def main(argv=None) -> None:
                 f"{modal[0]:.2f} / {modal[1]:.2f} | "
                 f"{late[0]:.2f} / {late[1]:.2f} | {a.timings['total']:.1f} / {b.timings['total']:.1f} | "
                 f"{'yes' if final <= TARGET else '**no**'} |")
+    finals = [r[2] for r in results if r[1]]
+    if finals:
+        lines += ["", f"With the hierarchy: {sum(f <= TARGET for f in finals)} of {len(finals)} models within "
+                  f"{TARGET:g}, mean {sum(finals) / len(finals):.3f}, worst {max(finals):.3f}."]
     lines += ["", f"Targets (issue 3): final 1 - RI between {few} and {many} initial parts <= {TARGET:g}; "
               "boundary + hierarchy no slower than the modal analysis (Hessian + modes):", ""]
     for name, hierarchy, final, late, modal, modes in results:

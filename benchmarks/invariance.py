@@ -155,6 +155,16 @@ def batch_models(data: Path, ids: list[int], options: dict, cloud_points: int, c
     return [score(m, named, {name: decomposed[f"{m}-{name}"] for name in named}) for m, named in shapes.items()]
 
 
+def first_ids(data: Path, per_category: int) -> list[int]:
+    """The first `per_category` ids of every category of ``DATA/psb-wide/ids.txt``, category by category."""
+    cats: dict[str, list[int]] = {}
+    for line in (data / "psb-wide" / "ids.txt").read_text().split("\n"):
+        if line.strip():
+            mid, cat = line.split()
+            cats.setdefault(cat, []).append(int(mid))
+    return [m for ms in cats.values() for m in ms[:per_category]]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
@@ -173,12 +183,7 @@ def main(argv=None) -> int:
     only = None if args.only is None else args.only.split(",")
     if only is not None and not set(only) <= set(TARGETS):
         ap.error(f"--only: unknown measure in {args.only!r}")
-    cats: dict[str, list[int]] = {}
-    for line in (args.data / "psb-wide" / "ids.txt").read_text().split("\n"):
-        if line.strip():
-            mid, cat = line.split()
-            cats.setdefault(cat, []).append(int(mid))
-    ids = [m for ms in cats.values() for m in ms[: args.per_category]]
+    ids = first_ids(args.data, args.per_category)
     options = {"max_points": args.max_points}
     if args.batch:
         rows = batch_models(args.data, ids, options, args.cloud_points, args.modes_cache, only, args.out, args.jobs)
