@@ -640,10 +640,11 @@ def _support_parts(st: _Stage, cl, params: dict):
     cut = st.crease_cut()
     cost = edge_capacities(P, cut["normals"], cut["edges"], thickness=cut["thickness"])
     bm = boundary_measures(P, cut["edges"], cost, cut["thickness"], cut["normals"])
-    starts = _starts(cl, int(st.modes.n_components), params)
-    counts = sorted({_oversegment(c, int(st.modes.n_components), params) for c in OVERSEGMENTS})
+    counts = _oversegments(int(st.modes.n_components), params)
     if params.get("initial_parts") is not None and params["n_parts"] is None and cl.n_parts < counts[0]:
         starts = _split_start(st, cl.labels, counts)
+    else:
+        starts = _starts(cl, counts, params)
     # Sec. 6.2 on the first start only: the others merge from their Sec. 5 boundaries (moved onto
     # the creases), which costs less and makes them differ more (docs/DESIGN.md, "Several starts");
     # those others run beside the first on another core where one is free (modalparts.beside)
@@ -707,15 +708,19 @@ def _split_start(st: _Stage, labels: np.ndarray, counts) -> list:
     return out
 
 
-def _starts(cl, n_comp: int, params: dict) -> list:
+def _oversegments(n_comp: int, params: dict) -> list:
+    """The counts of the over-segmentations the merge starts from: each of
+    :data:`~modalparts.segmentation.merge.OVERSEGMENTS` times the pieces of the Hessian (:func:`_oversegment`)."""
+    return sorted({_oversegment(c, n_comp, params) for c in OVERSEGMENTS})
+
+
+def _starts(cl, counts: list, params: dict) -> list:
     """The over-segmentations the merge starts from, ``[(count, (n,) labels)]``: the
     clustering's own when `initial_parts` or `n_parts` is given (a count given is merged to from
-    one start, as measured in docs/DESIGN.md, "A part count you give"), else its sweep's counts
-    of :data:`~modalparts.segmentation.merge.OVERSEGMENTS` (each times the pieces of the
-    Hessian) that it reached."""
+    one start, as measured in docs/DESIGN.md, "A part count you give"), else its sweep's
+    `counts` (:func:`_oversegments`) that it reached."""
     if params.get("initial_parts") is not None or params["n_parts"] is not None or not cl.candidates:
         return [(cl.n_parts, cl.labels)]
-    counts = sorted({_oversegment(c, n_comp, params) for c in OVERSEGMENTS})
     starts = [(c, cl.labels if c == cl.n_parts else cl.candidates[c]) for c in counts if c in cl.candidates]
     return starts or [(cl.n_parts, cl.labels)]
 
