@@ -211,7 +211,8 @@ def test_hierarchy_returns_a_consistent_tree():
 
 def test_the_automatic_count_keeps_the_medoid_of_its_starts():
     """Each over-segmentation of OVERSEGMENTS is merged; the result is one of them, whole:
-    its start is the clustering shown, its merges the hierarchy. A given start is the only one."""
+    its start is the clustering shown, its merges the hierarchy. A start K given above them is
+    merged the same way from K, K + 2 and K + 4."""
     shape, _ = chain(3)
     auto = decompose(shape, n_modes=30, rigging=False)
     assert auto.clustering.n_parts in OVERSEGMENTS
@@ -220,7 +221,7 @@ def test_the_automatic_count_keeps_the_medoid_of_its_starts():
     assert np.all(auto.clustering.labels[auto.clustering.seeds] == np.arange(auto.clustering.n_parts))
     assert sum(1 for node in auto.hierarchy if node["part"] >= 0) == auto.n_parts
     given = decompose(shape, n_modes=30, rigging=False, initial_parts=20)
-    assert given.clustering.n_parts == 20 and given.error_curve["counts"][-1] == 20
+    assert given.clustering.n_parts in (20, 22, 24) and given.error_curve["counts"][-1] == 24
 
 
 def test_a_start_below_the_over_segmentation_is_split_before_the_merge():

@@ -1,8 +1,11 @@
 import numpy as np
 import trimesh
 
+from modalparts import Shape, decompose
 from modalparts.export.ply import part_colors
-from modalparts.render import _visible_labels, parts_preview, view_frame
+from modalparts.render import _visible_labels, parts_preview, preview, view_frame
+
+from shapes import capsule_chain
 
 
 def _redmean(a, b):
@@ -43,3 +46,21 @@ def test_a_part_no_view_shows_is_named_in_the_title(tmp_path):
     parts_preview(pts, faces, labels, tmp_path / "p.png", title="box")
     assert (tmp_path / "p.png").stat().st_size > 0
     assert view_frame(pts).shape == (3, 3)
+
+
+def test_the_error_curve_says_that_a_given_start_was_split(tmp_path, monkeypatch):
+    """With `initial_parts` under the over-segmentation the clustering shown is the split start
+    the merge kept, not the count given: the title says both."""
+    from matplotlib.axes import Axes
+
+    titles, set_title = [], Axes.set_title
+
+    def recorded(ax, text, *args, **kwargs):
+        titles.append(text)
+        return set_title(ax, text, *args, **kwargs)
+
+    monkeypatch.setattr(Axes, "set_title", recorded)
+    p, f, _ = capsule_chain(4)
+    dec = decompose(Shape(p, f), initial_parts=2, rigging=False)
+    preview(dec, tmp_path / "preview.png")
+    assert f"error curve (Fig. 4): given 2, split into {dec.clustering.n_parts}, final 4" in titles

@@ -44,9 +44,9 @@ def add_decompose_options(p):
     p.add_argument("--parts", type=positive_int, metavar="K", help="number of parts (default: automatic, see --count)")
     p.add_argument("--initial-parts", type=positive_int, metavar="K",
                    help="Sec. 5's count: the over-segmentation the merge starts from (default: each of 14, 16 "
-                        "and 18, the medoid of their merges kept; with --parts, 14 or --parts if more; under 14, "
-                        "its parts are first split by Sec. 6.3 up to 14, 16 and 18), or with --count knee where "
-                        "the hierarchy starts")
+                        "and 18, the medoid of their merges kept; with --parts, 14 or --parts if more). Given K: "
+                        "K, K+2 and K+4, or under 14 its parts split by Sec. 6.3 up to 14, 16 and 18. With "
+                        "--count knee: where the hierarchy starts")
     p.add_argument("--count", choices=("support", "knee"), default="support",
                    help="automatic count: 'support' over-segments and merges where no part boundary is likely "
                         "(the default), 'knee' is the paper's (Fig. 4, Sec. 6.3)")

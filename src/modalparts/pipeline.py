@@ -237,8 +237,9 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     initial_parts : int or None, default=None
         Sec. 5's count: the over-segmentation the merge starts from (``"support"``; default: each
         of :data:`modalparts.segmentation.merge.OVERSEGMENTS`, their merges' medoid kept, or with
-        `n_parts` the first of them; fewer than those are first split up to them by Sec. 6.3, so
-        the merge ends near the same parts from any start), or the hierarchy's start (``"knee"``).
+        `n_parts` the first of them). Given K, K and the two above it spaced as those are; under
+        the first, its parts split up to them by Sec. 6.3. So the merge ends near the same parts
+        from any start. With ``"knee"``: the hierarchy's start.
     max_parts : int, default=20   largest count the knee is looked for among (``"knee"``)
     neighborhood_kind : {"auto", "ring", "radius", "knn"}, default="auto"
     radius : float or None   ball radius of ``"radius"`` (default: from the point spacing)
@@ -405,11 +406,16 @@ def _counted(prep: Prepared, W: sp.spmatrix) -> np.ndarray | None:
 
 
 def _initial_count(modes, params: dict) -> int | None:
-    """Sec. 5's part count: the over-segmentation the merge starts from (``count="support"``, every
-    piece of the file over-segmented as it would be alone), else `initial_parts` or `n_parts`."""
+    """The count Sec. 5's sweep goes up to: with ``count="support"`` the largest over-segmentation
+    the merge starts from (:func:`_oversegments`, every piece of the file over-segmented as it
+    would be alone) or a smaller `initial_parts` (split later, :func:`_split_start`); else
+    `initial_parts` or `n_parts`."""
     if params["count"] == "support":
-        top = OVERSEGMENT if params["n_parts"] is not None else max(OVERSEGMENTS)  # one start for a given count
-        return params.get("initial_parts") or _oversegment(top, int(modes.n_components), params)
+        k = params.get("initial_parts")
+        if params["n_parts"] is not None:  # one start for a given count
+            return k or _oversegment(OVERSEGMENT, int(modes.n_components), params)
+        counts = _oversegments(int(modes.n_components), params)
+        return k if k is not None and k < counts[0] else counts[-1]  # fewer are split (_split_start)
     return params["n_parts"] if params.get("initial_parts") is None else params["initial_parts"]
 
 
@@ -710,16 +716,22 @@ def _split_start(st: _Stage, labels: np.ndarray, counts) -> list:
 
 def _oversegments(n_comp: int, params: dict) -> list:
     """The counts of the over-segmentations the merge starts from: each of
-    :data:`~modalparts.segmentation.merge.OVERSEGMENTS` times the pieces of the Hessian (:func:`_oversegment`)."""
-    return sorted({_oversegment(c, n_comp, params) for c in OVERSEGMENTS})
+    :data:`~modalparts.segmentation.merge.OVERSEGMENTS` times the pieces of the Hessian
+    (:func:`_oversegment`); with `initial_parts` K above the first of them (and no `n_parts`),
+    the same spacing from K."""
+    counts = sorted({_oversegment(c, n_comp, params) for c in OVERSEGMENTS})
+    k = params.get("initial_parts")
+    if k is not None and params["n_parts"] is None and k > counts[0]:
+        counts = [k + c - counts[0] for c in counts]
+    return counts
 
 
 def _starts(cl, counts: list, params: dict) -> list:
     """The over-segmentations the merge starts from, ``[(count, (n,) labels)]``: the
-    clustering's own when `initial_parts` or `n_parts` is given (a count given is merged to from
-    one start, as measured in docs/DESIGN.md, "A part count you give"), else its sweep's
-    `counts` (:func:`_oversegments`) that it reached."""
-    if params.get("initial_parts") is not None or params["n_parts"] is not None or not cl.candidates:
+    clustering's own when `n_parts` is given (a count given is merged to from one start, as
+    measured in docs/DESIGN.md, "A part count you give"), else its sweep's `counts`
+    (:func:`_oversegments`) that it reached."""
+    if params["n_parts"] is not None or not cl.candidates:
         return [(cl.n_parts, cl.labels)]
     starts = [(c, cl.labels if c == cl.n_parts else cl.candidates[c]) for c in counts if c in cl.candidates]
     return starts or [(cl.n_parts, cl.labels)]

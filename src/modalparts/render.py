@@ -205,6 +205,8 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     start = dec.parameters.get("initial_parts") or dec.parameters.get("n_parts")
     support = dec.parameters.get("count") == "support"
     how = "given" if start is not None else ("over-segmented into" if support else "chosen")
+    if support and dec.parameters.get("initial_parts") not in (None, c.n_parts):  # a start split before the merge
+        how = f"given {dec.parameters['initial_parts']}, split into"
     ax.set_title(f"error curve (Fig. 4): {how} {c.n_parts}{final}{of}", fontsize=10)
 
     m, mp_ = main.modes, main.prepared
