@@ -679,7 +679,7 @@ def _split_start(st: _Stage, labels: np.ndarray, counts) -> list:
     of `counts`) until none splits or the largest of `counts` is reached. Returns ``[(count, (n,)
     labels)]``, the split at each of `counts` (or where it stopped), relaxed by Lloyd on the whole
     shape as the sweep's counts are; so the merge, not the start, decides the count
-    (docs/DESIGN.md, "A start you give is split before the merge")."""
+    (docs/DESIGN.md, "A start you give is merged as the default's are")."""
     split = _region_splitter(st.ops, st.prep.points, st.modes.vectors, st.W, st.lengths, st.nc,
                              _min_part_size(len(labels)))
     labels = labels.copy()

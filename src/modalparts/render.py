@@ -205,8 +205,9 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     start = dec.parameters.get("initial_parts") or dec.parameters.get("n_parts")
     support = dec.parameters.get("count") == "support"
     how = "given" if start is not None else ("over-segmented into" if support else "chosen")
-    if support and dec.parameters.get("initial_parts") not in (None, c.n_parts):  # a start split before the merge
-        how = f"given {dec.parameters['initial_parts']}, split into"
+    given = dec.parameters.get("initial_parts")
+    if support and given not in (None, c.n_parts):  # the start kept: a split of the one given, or one above it
+        how = f"given {given}, {'split into' if c.n_parts > max(c.counts) else 'kept'}"
     ax.set_title(f"error curve (Fig. 4): {how} {c.n_parts}{final}{of}", fontsize=10)
 
     m, mp_ = main.modes, main.prepared
