@@ -53,8 +53,9 @@ def model_path(data: Path, token: str) -> tuple[str, Path]:
         return token, data / "poses" / token / "1.obj"
     if token.isdigit():
         return f"psb{token}", data / "psb-dev" / "off" / f"{token}.off"
-    if token.startswith("psb-wide/") and token.split("/", 1)[1].isdigit():
-        return f"wide{token.split('/', 1)[1]}", data / "psb-wide" / "off" / f"{token.split('/', 1)[1]}.off"
+    wide = token.removeprefix("psb-wide/")
+    if wide != token and wide.isdigit():
+        return f"wide{wide}", data / "psb-wide" / "off" / f"{wide}.off"
     if (data / "meshes" / token).exists():
         return Path(token).stem, data / "meshes" / token
     return Path(token).stem, Path(token)

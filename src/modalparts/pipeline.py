@@ -709,8 +709,7 @@ def _split_start(st: _Stage, labels: np.ndarray, counts) -> list:
     log.info("merge: the start of %d parts split into %s", first, ", ".join(str(c) for c, _ in reached))
     out = []
     for c, lab in reached:
-        seeds = best_points(lab, assigned_errors(st.data, fit_parts(st.data, lab, c), lab))
-        out.append((c, lloyd(st.data, lab, seeds, st.W)[0]))
+        out.append((c, lloyd(st.data, lab, _own_fit(st.data, lab, c)[1], st.W)[0]))
     return out
 
 
@@ -737,12 +736,18 @@ def _starts(cl, counts: list, params: dict) -> list:
     return starts or [(cl.n_parts, cl.labels)]
 
 
+def _own_fit(data, labels: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The `count` parts `labels` fitted: each point's error against its own part ``(n,)`` and
+    the point each part fits best ``(count,)``, its seed."""
+    errors = assigned_errors(data, fit_parts(data, labels, count), labels)
+    return errors, best_points(labels, errors)
+
+
 def _clustering_at(data, cl, count: int, labels: np.ndarray):
     """`cl` with the sweep's parts at `count` (`labels`): their errors against their own part
-    and as seeds the point each part fits best."""
-    errors = assigned_errors(data, fit_parts(data, labels, count), labels)
-    return dataclasses.replace(cl, labels=labels, n_parts=int(count), seeds=best_points(labels, errors),
-                               errors=errors)
+    and as seeds the point each part fits best (:func:`_own_fit`)."""
+    errors, seeds = _own_fit(data, labels, count)
+    return dataclasses.replace(cl, labels=labels, n_parts=int(count), seeds=seeds, errors=errors)
 
 
 def _merged(st: _Stage, labels: np.ndarray, bm, params: dict, *, optimize: bool = True):

@@ -202,10 +202,10 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     ax2.plot(c.counts, c.curvature, "s-", color="C1", ms=3)
     ax2.set_ylabel("knee score of log error", color="C1")
     final = "" if main.n_parts == c.n_parts else f", final {main.n_parts}"
-    start = dec.parameters.get("initial_parts") or dec.parameters.get("n_parts")
+    given = dec.parameters.get("initial_parts")
+    start = given or dec.parameters.get("n_parts")
     support = dec.parameters.get("count") == "support"
     how = "given" if start is not None else ("over-segmented into" if support else "chosen")
-    given = dec.parameters.get("initial_parts")
     if support and given not in (None, c.n_parts):  # the start kept: a split of the one given, or one above it
         how = f"given {given}, {'split into' if c.n_parts > max(c.counts) else 'kept'}"
     ax.set_title(f"error curve (Fig. 4): {how} {c.n_parts}{final}{of}", fontsize=10)
