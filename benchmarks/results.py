@@ -10,6 +10,8 @@ Runs, each in its own process, and collects their Markdown (pictures go to docs/
 - ``counts.py``: the automatic part count on synthetic shapes of known count;
 - ``robustness.py``: the perturbations of the paper's Fig. 7 and more, against the clean result;
 - ``count_independence.py``: final decompositions from 5 and 12 initial parts;
+- ``resolution.py``: horse-48k and armadillo-43k at 6000 and 5000 analysis points and from 10 and 20
+  initial parts, against 20000 points;
 - ``poses.py``: the horse's 10 poses against each other;
 - ``rigs.py`` and ``animation.py``: our rig against the artist rigs (cow, cheburashka), their parts,
   joints and weights, and the artist's poses played by each;
@@ -66,7 +68,8 @@ TITLES = {"psb_odd": "psb-wide, odd ids (where every threshold is chosen)", "psb
           "psb": "psb-dev (9 models)", "psb_cloud": "psb-dev, each model's vertices as a point cloud",
           "invariance": "Invariances on 20 psb-wide models (`benchmarks/invariance.py`)",
           "counts": "Synthetic shapes of known count", "robustness": "Robustness (the paper's Fig. 7 and more)",
-          "count": "Independence from the start", "poses": "Poses", "rigs": "Rigs against the artists'",
+          "count": "Independence from the start",
+          "resolution": "The analysis resolution (`benchmarks/resolution.py`)", "poses": "Poses", "rigs": "Rigs against the artists'",
           "animation": "The artists' animations played by each rig", "speed": "Speed (`benchmarks/speed.py`)"}
 
 
@@ -108,6 +111,7 @@ def main(argv=None) -> int:
         ("count", ["benchmarks/count_independence.py", "--data", data, "--hierarchy-only", "--models", "horse", "1",
                    "horse-48k.ply", "armadillo-43k.obj", "psb-wide",
                    "--markdown", str(md["count"])]),
+        ("resolution", ["benchmarks/resolution.py", "--data", data]),
         ("poses", ["benchmarks/poses.py", "--data", data]),
         ("rigs", ["benchmarks/rigs.py", "--data", data, "--markdown", str(md["rigs"])]),
         ("animation", ["benchmarks/animation.py", "--data", data, "--markdown", str(md["animation"])]),
