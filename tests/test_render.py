@@ -64,3 +64,26 @@ def test_the_error_curve_says_that_a_given_start_was_split(tmp_path, monkeypatch
     dec = decompose(Shape(p, f), initial_parts=2, rigging=False)
     preview(dec, tmp_path / "preview.png")
     assert f"error curve (Fig. 4): given 2, split into {dec.clustering.n_parts}, final 4" in titles
+
+
+def test_the_error_picture_rings_the_largest_error_on_the_side_that_faces_it(tmp_path, monkeypatch):
+    """`pose --from`'s picture shows both sides, and the vertex of the largest error is ringed in the
+    view it faces (a maximum on the hidden side was invisible in the single view)."""
+    import modalparts.render as render
+
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    p, f = np.asarray(sphere.vertices), np.asarray(sphere.faces)
+    frame = view_frame(p, faces=f)
+    worst = int(np.argmin(p @ frame[2]))  # the vertex farthest from the front view's viewer
+    error = np.full(len(p), 0.001)
+    error[worst] = 0.04
+    figs = []
+    monkeypatch.setattr(render, "_save", lambda fig, path: figs.append(fig))
+    render.render_error(tmp_path / "e.png", p, f, error, title="t")
+    axes = [ax for ax in figs[0].axes if ax.get_title() in ("front", "back")]
+    assert [ax.get_title() for ax in axes] == ["front", "back"]
+    rings = {ax.get_title(): [ln for ln in ax.get_lines() if ln.get_marker() == "o"] for ax in axes}
+    assert not rings["front"] and len(rings["back"]) == 1
+    back = frame * np.array([[-1.0], [1.0], [-1.0]])
+    assert np.allclose(np.r_[rings["back"][0].get_xdata(), rings["back"][0].get_ydata()], p[worst] @ back[:2].T)
+    assert "max 4%" in figs[0]._suptitle.get_text()

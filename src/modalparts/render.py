@@ -398,16 +398,27 @@ def render_pose(path, vertices, faces, labels, rest_vertices=None, *, skeleton=N
 
 def render_error(path, points, faces, error, *, title: str, up=None) -> None:
     """Write a PNG of a fitted pose coloured by the error per vertex (`error` ``(N,)``,
-    a share of the diagonal), with a colour bar; `up` as in :func:`view_frame`."""
+    a share of the diagonal), from the front and from the back, with a colour bar. The
+    vertex of the largest error is ringed in the view that shows it (by depth, the side
+    it faces), so the maximum the title reports can be found; `up` as in :func:`view_frame`."""
     from matplotlib.colors import Normalize
 
     norm = Normalize(0.0, max(float(error.max()), 1e-12))
-    fig, ax = plt.subplots(figsize=(7.5, 6.5), dpi=100)
-    draw_shape(ax, points, faces, matplotlib.colormaps["viridis"](norm(error))[:, :3],
-               view_frame(points, up, faces=faces),
-               title=f"{title}: error mean {100 * error.mean():.3g}%, max {100 * error.max():.3g}% of the diagonal")
-    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax, shrink=0.7, label="error / diagonal")
-    fig.tight_layout()
+    colors = matplotlib.colormaps["viridis"](norm(error))[:, :3]
+    frame = view_frame(points, up, faces=faces)
+    back = frame * np.array([[-1.0], [1.0], [-1.0]])
+    worst = int(np.argmax(error))
+    # the worst vertex is ringed where it is nearer the viewer than the shape's middle depth
+    facing = [float((points[worst] - points.mean(axis=0)) @ fr[2]) for fr in (frame, back)]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5), dpi=100)
+    for ax, fr, side, depth in zip(axes, (frame, back), ("front", "back"), facing, strict=True):
+        draw_shape(ax, points, faces, colors, fr, title=side)
+        if depth >= max(facing):
+            x, y = points[worst] @ fr[:2].T
+            ax.plot([x], [y], "o", ms=14, mfc="none", mec="r", mew=2.0, zorder=7)
+    fig.suptitle(f"{title}: error mean {100 * error.mean():.3g}%, max {100 * error.max():.3g}% of the diagonal "
+                 "(red ring)", fontsize=11)
+    fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=list(axes), shrink=0.7, label="error / diagonal")
     _save(fig, path)
 
 
