@@ -187,3 +187,24 @@ def test_subsampled_modes_lie_in_the_span_of_the_full_resolution_ones():
     basis, _ = np.linalg.qr(cells)
     cosines = np.linalg.svd(basis.T @ sub.vectors, compute_uv=False)
     assert cosines.min() >= 0.98
+
+
+@pytest.mark.parametrize("backend", available_backends())
+def test_a_process_first_solve_is_its_later_ones(backend):
+    """The first factorization in a fresh process rounds as every later one does: CHOLMOD's BLAS,
+    loaded at its first import, used to escape the one-thread limit then (on a tube with a degenerate
+    pair of bending modes the first run's basis of that pair differed from the second's by 0.34)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import sys, numpy as np; sys.path.insert(0, sys.argv[1]); from shapes import capsule_chain\n"
+        "from modalparts import arap_hessian, compute_modes, neighborhood\n"
+        "p, f, _ = capsule_chain(2, bend=0.0, neck=1.0); W = neighborhood(p, f)\n"
+        "H = arap_hessian(p, W)\n"
+        "a, b = (compute_modes(H, 12, points=p, backend=sys.argv[2]) for _ in range(2))\n"
+        "print(np.array_equal(a.vectors, b.vectors), np.array_equal(a.values, b.values))\n")
+    out = subprocess.run([sys.executable, "-c", code, str(Path(__file__).parent), backend], capture_output=True,
+                         text=True, check=True).stdout.split()
+    assert out == ["True", "True"]

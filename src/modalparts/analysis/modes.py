@@ -161,6 +161,19 @@ def factorize(A: sp.spmatrix, backend: str = "auto"):
     raise InputError(f"unknown backend {backend!r}; choose 'auto', 'cholmod' or 'splu'")
 
 
+def _imported(backend: str) -> str:
+    """`backend` resolved (``"auto"``: the fastest available) with its module imported, so that a
+    BLAS limit entered afterwards sees the BLAS it loads: CHOLMOD's system OpenBLAS, loaded at the
+    first import of scikit-sparse, was left multi-threaded in a process's first factorization only,
+    whose rounding then differed from every later one's (docs/DESIGN.md, "Reproducible in a process")."""
+    if backend == "auto":
+        return available_backends()[0]
+    if backend == "cholmod":
+        with contextlib.suppress(ImportError):  # factorize says what is missing
+            import sksparse.cholmod  # noqa: F401
+    return backend
+
+
 def _solver_blas_single_threaded():
     """Limit to one thread every BLAS that numpy's and scipy's own wheels do
     not bring (CHOLMOD's system OpenBLAS): the solves stay single-threaded and
@@ -420,6 +433,7 @@ def _sparse_modes(H: sp.csr_matrix, Z: np.ndarray, n: int, shift: float, backend
     Lanczos's missed partners searched for when ``search_missed()`` (:func:`may_be_degenerate`):
     ``(values (n,) ascending, vectors (3N, n), backend)``."""
     A = (H - shift * sp.eye(H.shape[0], format="csr")).tocsc()
+    backend = _imported(backend)
     with threadpool_limits(limits=1, user_api="blas"):
         solve, backend_used = factorize(A, backend)
     with _solver_blas_single_threaded():
