@@ -302,10 +302,15 @@ def parts_preview(points, faces, labels, path, *, title="", adjacent=None, up=No
     _save(fig, path)
 
 
+def back_view(frame: np.ndarray) -> np.ndarray:
+    """The view from behind: `frame` turned half a turn about its screen-y axis."""
+    return frame * np.array([[-1.0], [1.0], [-1.0]])
+
+
 def _both_sides(fig, specs, points, faces, labels, colors, frame, title) -> None:
     """The parts from the front and from the back (turned about screen-y); the
     title names the parts that neither view shows (a flat cap under a figure)."""
-    back = frame * np.array([[-1.0], [1.0], [-1.0]])
+    back = back_view(frame)
     seen = set()
     for fr in (frame, back):
         seen |= set(_visible_labels(points, faces, labels, fr).tolist())
@@ -406,7 +411,7 @@ def render_error(path, points, faces, error, *, title: str, up=None) -> None:
     norm = Normalize(0.0, max(float(error.max()), 1e-12))
     colors = matplotlib.colormaps["viridis"](norm(error))[:, :3]
     frame = view_frame(points, up, faces=faces)
-    back = frame * np.array([[-1.0], [1.0], [-1.0]])
+    back = back_view(frame)
     worst = int(np.argmax(error))
     # the worst vertex is ringed where it is nearer the viewer than the shape's middle depth
     facing = [float((points[worst] - points.mean(axis=0)) @ fr[2]) for fr in (frame, back)]
