@@ -166,12 +166,10 @@ def _imported(backend: str) -> str:
     BLAS limit entered afterwards sees the BLAS it loads: CHOLMOD's system OpenBLAS, loaded at the
     first import of scikit-sparse, was left multi-threaded in a process's first factorization only,
     whose rounding then differed from every later one's (docs/DESIGN.md, "Reproducible in a process")."""
-    if backend == "auto":
-        return available_backends()[0]
-    if backend == "cholmod":
-        with contextlib.suppress(ImportError):  # factorize says what is missing
-            import sksparse.cholmod  # noqa: F401
-    return backend
+    if backend not in ("auto", "cholmod"):
+        return backend
+    found = available_backends()  # imports scikit-sparse where it is installed (factorize says if missing)
+    return found[0] if backend == "auto" else backend
 
 
 def _solver_blas_single_threaded():
