@@ -17,6 +17,7 @@ import matplotlib.figure  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import TriMesh  # noqa: E402
+from matplotlib.ticker import FuncFormatter, NullFormatter  # noqa: E402
 from matplotlib.tri import Triangulation  # noqa: E402
 
 from .errors import InputError  # noqa: E402
@@ -195,6 +196,9 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     of = f" (largest of {len(dec.pieces)} pieces)" if dec.pieces else ""
     c = main.clustering
     ax.semilogy(c.counts, c.peak_error, "o-", color="C0", ms=3)
+    # plain "1e-2" decade labels: the default's mathtext parser costs 0.1 s to set up
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"1e{np.log10(v):.0f}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.axvline(c.n_parts, color="C3", lw=1, ls="--")
     ax.set_xlabel("parts")
     ax.set_ylabel("local error (99th percentile)", color="C0")
@@ -208,7 +212,7 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     how = "given" if start is not None else ("over-segmented into" if support else "chosen")
     if support and given not in (None, c.n_parts):  # the start kept: a split of the one given, or one above it
         how = f"given {given}, {'split into' if c.n_parts > max(c.counts) else 'kept'}"
-    ax.set_title(f"error curve (Fig. 4): {how} {c.n_parts}{final}{of}", fontsize=10)
+    ax.set_title(f"error curve (Fig. 4): {how} {c.n_parts}{final}{of}", fontsize=10, y=1.0)
 
     m, mp_ = main.modes, main.prepared
     diag = float(np.linalg.norm(np.ptp(mp_.points, axis=0)))
