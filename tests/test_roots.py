@@ -42,6 +42,22 @@ def test_the_stretch_of_a_thin_limb_in_the_body_gets_a_bone_of_its_own():
     assert root[in_body].mean() > 0.95
 
 
+def test_a_tapering_thigh_is_all_root_up_to_the_body():
+    """A thigh that thickens towards the body (a cow's haunch): the root runs up to where the shape is
+    as thick as the body's part, so that the leg swings from the hip and not from half-way up the thigh
+    (the root stopped at the geometric mean of the body's and the neck's thickness: cow-7 erred 3.4%)."""
+    points, W, t, labels = _body_and_limb()
+    x = points[:, 0]
+    thigh = (t < 0.5) & (x < 1.6)
+    t = t.copy()
+    t[thigh] = 0.1 + 0.35 * (1.6 - x[thigh]) / 1.15  # 0.45 where it leaves the ball, 0.1 at the cut
+    regions, part_of, limb_of = limb_roots(labels, W, t, min_size=10)
+    assert part_of.tolist() == [0, 1, 0] and limb_of.tolist() == [-1, -1, 1]
+    root = regions == 2
+    assert root[thigh & (x > 0.55)].mean() > 0.95
+    assert not root[t >= 0.5].any()  # the ball stays the body's
+
+
 def test_no_root_where_the_limb_is_as_thick_as_the_body():
     points, W, _, labels = _body_and_limb()
     regions, part_of, limb_of = limb_roots(labels, W, np.full(len(points), 0.3), min_size=10)

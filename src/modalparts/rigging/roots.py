@@ -8,12 +8,13 @@ bone in a part B for each neighbour L that leaves it through a neck: when both
 L's median local thickness (:mod:`modalparts.segmentation.thickness`) and the
 thickness along the boundary of B with L are at least `ratio` times below B's
 median, the points of B nearest that boundary that reach it through points
-thinner than the geometric mean of B's median and the boundary's become a bone
-region of their own, between B's bone and L's (a thigh between the body and the
-lower leg). Where B's own split (Sec. 6.3, with the fields optimized for B) puts
-its side of the boundary with L in a piece of its own, that piece is the root
-instead: the split finds a shoulder that no thickness contrast shows (a cow's
-upper front leg is as thick as its chest). The parts stay as they are; only the
+thinner than B's median become a bone region of their own, between B's bone and
+L's (a thigh between the body and the lower leg, up to where the haunch is as
+thick as the body, so that the leg swings from the hip). Where B's own split
+(Sec. 6.3, with the fields optimized for B) puts its side of the boundary with L
+in a piece of its own, that piece is the root instead: the split finds a
+shoulder that no thickness contrast shows (a cow's upper front leg is as thick
+as its chest). The parts stay as they are; only the
 rig has the extra joints (docs/DESIGN.md, "Joints at limb roots").
 """
 
@@ -138,8 +139,7 @@ def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *,
             continue
         nearest = _nearest_boundary(labels == b, [pts[pair == q] for q in grown], csr)
         for k, q in enumerate(grown):
-            thin = log_t < 0.5 * (median[b] + neck[q])
-            add(b, L[q], _root_region((regions == b) & (nearest == k), thin, pts[pair == q], csr))
+            add(b, L[q], _root_region((regions == b) & (nearest == k), log_t < median[b], pts[pair == q], csr))
     return regions, np.asarray(part_of, np.int64), np.asarray(limb_of, np.int64)
 
 
