@@ -174,7 +174,8 @@ def pose_errors(rest, posed, labels, weights, n, diag):
 def refine_root(dec):
     """``modalparts refine OUT --part ROOT`` on a fresh decomposition: the part of the skeleton's root
     joint (the body; a limb root's joint lies in a part) split with its own fields, the rig made again.
-    The user control of the paper's Sec. 6.3 for a body the hierarchy keeps whole; returns the attributes :func:`evaluate` reads."""
+    The user control of the paper's Sec. 6.3 for a body the hierarchy keeps whole; returns the
+    attributes :func:`evaluate` reads."""
     with tempfile.TemporaryDirectory() as tmp:
         save_state(Path(tmp) / "modes.npz", dec)
         state = load_state(Path(tmp) / "modes.npz")
