@@ -42,8 +42,9 @@ def main(argv=None) -> int:
             cells.append(f"{rand_distance(dec.labels, ref.labels):.3f} ({dec.n_parts} parts)")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         sys.stderr.write(lines[-1] + "\n")
-    sys.stdout.write("\n".join(lines) + "\n\nEach cell: 1 - Rand index against the reference, vertex by vertex (target <= 0.05; "
-                     "issue 17's resolution and start independence, issue 18's agreement with the slow path).\n")
+    sys.stdout.write("\n".join(lines) + "\n\nEach cell: 1 - Rand index against the reference, vertex by vertex "
+                     "(target <= 0.05; issue 17's resolution and start independence, issue 18's agreement with "
+                     "the slow path).\n")
     return 0
 
 

@@ -69,7 +69,8 @@ TITLES = {"psb_odd": "psb-wide, odd ids (where every threshold is chosen)", "psb
           "invariance": "Invariances on 20 psb-wide models (`benchmarks/invariance.py`)",
           "counts": "Synthetic shapes of known count", "robustness": "Robustness (the paper's Fig. 7 and more)",
           "count": "Independence from the start",
-          "resolution": "The analysis resolution (`benchmarks/resolution.py`)", "poses": "Poses", "rigs": "Rigs against the artists'",
+          "resolution": "The analysis resolution (`benchmarks/resolution.py`)", "poses": "Poses",
+          "rigs": "Rigs against the artists'",
           "animation": "The artists' animations played by each rig", "speed": "Speed (`benchmarks/speed.py`)"}
 
 

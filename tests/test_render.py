@@ -84,6 +84,6 @@ def test_the_error_picture_rings_the_largest_error_on_the_side_that_faces_it(tmp
     assert [ax.get_title() for ax in axes] == ["front", "back"]
     rings = {ax.get_title(): [ln for ln in ax.get_lines() if ln.get_marker() == "o"] for ax in axes}
     assert not rings["front"] and len(rings["back"]) == 1
-    back = frame * np.array([[-1.0], [1.0], [-1.0]])
+    back = render.back_view(frame)
     assert np.allclose(np.r_[rings["back"][0].get_xdata(), rings["back"][0].get_ydata()], p[worst] @ back[:2].T)
     assert "max 4%" in figs[0]._suptitle.get_text()

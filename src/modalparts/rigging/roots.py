@@ -14,8 +14,8 @@ thick as the body, so that the leg swings from the hip). Where B's own split
 (Sec. 6.3, with the fields optimized for B) puts its side of the boundary with L
 in a piece of its own, that piece is the root instead: the split finds a
 shoulder that no thickness contrast shows (a cow's upper front leg is as thick
-as its chest). The parts stay as they are; only the
-rig has the extra joints (docs/DESIGN.md, "Joints at limb roots").
+as its chest). The parts stay as they are; only the rig has the extra joints
+(docs/DESIGN.md, "Joints at limb roots").
 """
 
 from __future__ import annotations
@@ -138,8 +138,9 @@ def limb_roots(labels: np.ndarray, graph: sp.spmatrix, thickness: np.ndarray, *,
         if not grown:
             continue
         nearest = _nearest_boundary(labels == b, [pts[pair == q] for q in grown], csr)
+        thin = log_t < median[b]  # a root runs up to where the shape is as thick as B's middle
         for k, q in enumerate(grown):
-            add(b, L[q], _root_region((regions == b) & (nearest == k), log_t < median[b], pts[pair == q], csr))
+            add(b, L[q], _root_region((regions == b) & (nearest == k), thin, pts[pair == q], csr))
     return regions, np.asarray(part_of, np.int64), np.asarray(limb_of, np.int64)
 
 
