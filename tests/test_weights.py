@@ -67,8 +67,9 @@ def test_association_weights_on_a_chain(chain4):
 
 
 def test_neck_blend_spreads_each_joint_by_its_neck_width():
-    """On a tube of three regions whose neck widths are 20 and 5 edge lengths, each joint's blend
-    zone spreads by its own neck's width (the std of the child subtree's weight profile along the tube)."""
+    """On a tube of three regions whose neck radii are 20 and 5 edge lengths, each joint's blend
+    zone is as wide as its own neck: the child subtree's weight rises from 10% to 90% over the
+    neck's diameter along the tube."""
     import scipy.sparse as sp
 
     from modalparts.rigging.weights import neck_blend
@@ -92,7 +93,9 @@ def test_neck_blend_spreads_each_joint_by_its_neck_width():
         x = np.arange(L - 1) + 0.5
         m = (d * x).sum() / d.sum()
         assert abs(m - 200 * j + 0.5) < 1
-        assert np.sqrt((d * (x - m) ** 2).sum() / d.sum()) == pytest.approx(neck, rel=0.1)
+        rise = np.cumsum(d) / d.sum()
+        zone = np.interp(0.9, rise, x) - np.interp(0.1, rise, x)
+        assert zone == pytest.approx(2 * neck, rel=0.1)
 
 
 def _tube(L, R=8):

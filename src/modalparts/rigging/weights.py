@@ -207,6 +207,9 @@ def association_weights(
 #: the neck blend drops weights below this
 MIN_WEIGHT = 1e-3
 
+#: the standard normal's 90% quantile: a diffused step rises from 10% to 90% over 2 ZONE_Z spreads
+ZONE_Z = 1.2816
+
 
 def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, graph: sp.spmatrix,
                widths: np.ndarray, h: float, parts: np.ndarray | None = None) -> np.ndarray:
@@ -214,11 +217,13 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
     summing to 1.
 
     For every joint ``j`` the weight of its subtree ``S_j`` (its column and its descendants') is
-    diffused along `graph` (:func:`heat_diffuse`) until it has spread by the neck's width ``r_j``,
-    the median of `widths` (the local thickness) on the boundary between its region and its
-    parent's, so that a thigh swings the flank above it while a knee blends over the knee alone: a
-    walk of Poisson(t) steps along a surface's edges of mean length `h` spreads by
-    ``h sqrt(t / 2)``, so ``t_j = 2 (r_j / h)^2``. The subtrees are then nested again (a child's at
+    diffused along `graph` (:func:`heat_diffuse`) until the zone where it rises from 10% to 90%
+    is as wide as the neck, ``2 r_j`` with ``r_j`` the median of `widths` (the local thickness,
+    a radius) on the boundary between its region and its parent's, so that a thigh swings the
+    flank above it while a knee blends over the knee alone. A step diffused to a spread ``s``
+    rises from 10% to 90% over ``2 z s`` (`ZONE_Z`, the normal's 90% quantile), so
+    ``s_j = r_j / z``; a walk of Poisson(t) steps along a surface's edges of mean length `h`
+    spreads by ``h sqrt(t / 2)``, so ``t_j = 2 (s_j / h)^2``. The subtrees are then nested again (a child's at
     most its parent's, siblings together at most theirs) and the weights are their differences,
     ``w_j = S_j - sum_{children c} S_c``, those below `MIN_WEIGHT` dropped (docs/DESIGN.md, "Blend
     zones as wide as the neck"). A subtree weighs only on the regions of its own chain (:func:`_on_chain`):
@@ -247,7 +252,7 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
     r = _neck_widths(labels, parents, graph, widths)
     if not r.max(initial=0.0) > 0 or not h > 0:
         return W
-    S = heat_diffuse(S, graph, 2.0 * (r / h) ** 2)
+    S = heat_diffuse(S, graph, 2.0 * (r / (ZONE_Z * h)) ** 2)
     S *= _on_chain(parents, order, parts)[labels]
     for p in order:  # parents before children: nest the subtrees again
         kids = np.flatnonzero(parents == p)
