@@ -155,3 +155,40 @@ def test_refine_and_pose_draw_the_saved_up_axis(tmp_path):
             assert np.allclose(up, Y)
         assert main(["-q", "pose", str(out), "--rotate", "1:z:30"]) == 0
         assert (out / "posed.png").exists()
+
+
+def test_up_given_on_the_command_line_stands_an_obj_figure_up(tmp_path):
+    """An OBJ has no up axis, so its standing figure is drawn lying (its height across the screen);
+    ``--up y`` says which axis is up: saved for `refine` and `pose`, drawn upwards, the parts the same."""
+    from modalparts import decompose
+    from modalparts.cli import main
+    from modalparts.export.state import load_state
+
+    _figure().export(tmp_path / "figure.obj")
+    runs = {}
+    for up in (None, "y", "-z"):
+        out = tmp_path / f"out_{up}"
+        assert main(["-q", "decompose", str(tmp_path / "figure.obj"), "-o", str(out), "--parts", "3",
+                     *([f"--up={up}"] if up else [])]) == 0
+        runs[up] = (load_state(out / "modes.npz")["up"], np.loadtxt(out / "labels.txt"))
+    assert runs[None][0] is None
+    assert np.allclose(runs["y"][0], Y) and np.allclose(runs["-z"][0], -Z)
+    assert np.array_equal(runs["y"][1], runs[None][1]) and np.array_equal(runs["-z"][1], runs[None][1])
+    shape = load(tmp_path / "figure.obj")
+    assert abs(view_frame(shape.points)[0] @ Y) > 0.99  # without it: lying
+    assert np.allclose(view_frame(shape.points, runs["y"][0], faces=shape.faces)[1], Y)
+    # the Python API: decompose's `up` overrides the shape's
+    assert np.allclose(decompose(shape, n_parts=2, rigging=False, up=(0, 0, 1)).shape.up, Z)
+
+
+@pytest.mark.parametrize("bad", ["w", "xy", "+-y", ""])
+def test_a_bad_up_is_one_line_and_exit_2(tmp_path, capsys, bad):
+    from modalparts.cli import main
+
+    _figure().export(tmp_path / "figure.obj")
+    with pytest.raises(SystemExit) as exit_:
+        main(["decompose", str(tmp_path / "figure.obj"), "-o", str(tmp_path / "o"), f"--up={bad}"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--up" in err[0] and "expected an axis" in err[0]
+    assert not (tmp_path / "o").exists()

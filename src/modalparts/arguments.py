@@ -8,7 +8,7 @@ import argparse
 
 from .analysis.neighborhood import KINDS
 
-__all__ = ["Parser", "add_decompose_options", "positive_float", "positive_int"]
+__all__ = ["Parser", "add_decompose_options", "axis", "positive_float", "positive_int"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -34,6 +34,16 @@ def positive_float(text):
     if not v > 0 or v == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return v
+
+
+def axis(text):
+    """A coordinate axis ``x``, ``+y``, ``-z``... as a unit ``(3,)`` tuple."""
+    t = text.strip().lower()
+    sign = -1.0 if t.startswith("-") else 1.0
+    name = t.lstrip("+-")
+    if name not in ("x", "y", "z") or len(t) - len(name) > 1:
+        raise argparse.ArgumentTypeError(f"expected an axis x, y, z, -x, -y or -z, got {text!r}")
+    return tuple(sign if name == c else 0.0 for c in "xyz")
 
 
 def add_decompose_options(p):
@@ -77,3 +87,6 @@ def add_decompose_options(p):
     p.add_argument("--no-rig", dest="rigging", action="store_false",
                    help="skip the weights and skeleton (weights.npy, skeleton.json, rig.glb, skeleton.bvh, rig.txt)")
     p.add_argument("--no-preview", action="store_true", help="skip preview.png")
+    p.add_argument("--up", type=axis, metavar="AXIS",
+                   help="the axis the pictures draw upwards: x, y, z, or --up=-x, -y, -z (default: the file's, "
+                        "glTF's +y; the other formats define none: the shape's principal axes)")

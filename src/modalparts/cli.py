@@ -326,6 +326,7 @@ def _decompose_one(args, input_path: Path, outdir: Path) -> int:
         hierarchy=args.hierarchy,
         creases=args.creases,
         rigging=args.rigging,
+        up=args.up,
         rng=args.seed,
     )
     dec.timings["load"] = loaded

@@ -222,7 +222,7 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
               max_parts: int = 20, neighborhood_kind: str = "auto", radius: float | None = None, k: int = 10,
               max_points: int = 5000, backend: str = "auto", refine: bool = True, hierarchy: bool = True,
               creases: bool = True, cluster_modes: int | None = 20, count: str = "support", stiffness=None,
-              rigging: bool = True, rng=0) -> Decomposition:
+              rigging: bool = True, up=None, rng=0) -> Decomposition:
     """Decompose a shape into near-rigid parts (Sections 4-7 of the paper).
 
     Parameters
@@ -259,6 +259,10 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
         Per input vertex, a positive factor on its edges' energy weights (Sec. 9): below 1 softens.
     refine : bool, default=True   Sec. 6.2's boundary optimization (and Sec. 6.3 with ``"knee"``)
     rigging : bool, default=True   association weights and skeleton (Sec. 7)
+    up : (3,) float or None, default=None
+        The axis the pictures draw upwards, in place of the shape's own (:attr:`Shape.up`: glTF's +Y,
+        none for the other formats, whose pictures then follow the shape's principal axes). The
+        parts do not depend on it.
     rng : int or numpy.random.Generator, default=0
 
     Returns
@@ -268,6 +272,8 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     t_start = time.perf_counter()
     options = {k: v for k, v in locals().items() if k not in ("shape", "t_start")}
     shape = as_shape(shape)
+    if up is not None:
+        shape = dataclasses.replace(shape, up=up)
     max_parts, count = _checked_options(options)
     groups = pieces(shape) if n_parts is None else [np.arange(len(shape.points))]
     if len(groups) > 1:
