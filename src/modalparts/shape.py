@@ -60,8 +60,8 @@ class Shape:
         triangle is a face of the file. Per-face outputs (``faces.seg``) follow it.
     up : (3,) float64 or None
         The file's up axis, a unit vector, where its format defines one (glTF:
-        +Y); ``None`` when it does not (OBJ, OFF, PLY, STL, point files). The
-        pictures draw it upwards.
+        +Y); ``None`` when it does not (OBJ, OFF, PLY, STL, point files), unless
+        given (``decompose(up=)``, ``--up``). The pictures draw it upwards.
     """
 
     points: np.ndarray

@@ -223,8 +223,8 @@ def neck_blend(weights: np.ndarray, labels: np.ndarray, parents: np.ndarray, gra
     flank above it while a knee blends over the knee alone. A step diffused to a spread ``s``
     rises from 10% to 90% over ``2 z s`` (`ZONE_Z`, the normal's 90% quantile), so
     ``s_j = r_j / z``; a walk of Poisson(t) steps along a surface's edges of mean length `h`
-    spreads by ``h sqrt(t / 2)``, so ``t_j = 2 (s_j / h)^2``. The subtrees are then nested again (a child's at
-    most its parent's, siblings together at most theirs) and the weights are their differences,
+    spreads by ``h sqrt(t / 2)``, so ``t_j = 2 (s_j / h)^2``. The subtrees are then nested again
+    (a child's at most its parent's, siblings together at most theirs) and the weights are their differences,
     ``w_j = S_j - sum_{children c} S_c``, those below `MIN_WEIGHT` dropped (docs/DESIGN.md, "Blend
     zones as wide as the neck"). A subtree weighs only on the regions of its own chain (:func:`_on_chain`):
     where siblings touch, each point moves with its own.
