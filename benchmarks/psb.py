@@ -114,24 +114,26 @@ def cache_modes(folder: Path) -> None:
 
     from modalparts import pipeline
 
-    solve = pipeline.compute_modes
+    solve = pipeline.lowest_first
 
-    def cached(H, n_modes=100, **kw):
+    def cached(H, n_modes, first, **kw):
         h = hashlib.sha1()
         for a in (H.indptr, H.indices, H.data):
             h.update(a.tobytes())
-        h.update(repr((H.shape, n_modes, kw.get("backend"))).encode())
+        h.update(repr((H.shape, n_modes, first, kw.get("backend"))).encode())
         path = folder / f"{h.hexdigest()}.pkl"
         if path.exists():
-            return pickle.loads(path.read_bytes())
-        modes = solve(H, n_modes, **kw)
-        folder.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_bytes(pickle.dumps(modes))
-        tmp.replace(path)
-        return modes
+            low, full = pickle.loads(path.read_bytes())
+        else:
+            low, rest = solve(H, n_modes, first, **kw)
+            full = None if rest is None else rest()
+            folder.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_bytes(pickle.dumps((low, full)))
+            tmp.replace(path)
+        return low, (None if full is None else lambda: full)
 
-    pipeline.compute_modes = cached
+    pipeline.lowest_first = cached
 
 
 def run_model(data: Path, out: Path, mid: int, *, parts: str, targets: list[int], reuse: bool,

@@ -73,8 +73,8 @@ def test_switched_off_it_runs_in_process(monkeypatch):
 
 @needs_fork
 def test_a_decomposition_is_the_same_forked_or_not():
-    """The automatic count merges its second and third starts in a child: the same parts and tree
-    as merging all three in-process; P to rounding (BLAS kernels round by the alignment of their
+    """The modes above the clustering's are solved, and the automatic count's second and third starts
+    merged, in children: the same modes, parts and tree as all in-process; P to rounding (BLAS kernels round by the alignment of their
     arrays, which differs between any two runs in one process, forked or not)."""
     out, _ = _fresh("""
         import numpy as np
@@ -87,6 +87,8 @@ def test_a_decomposition_is_the_same_forked_or_not():
         beside.ENABLED = False
         alone = decompose(Shape(p, f), n_modes=30, rigging=False)
         same = np.array_equal(forked.labels, alone.labels)
+        # the modes beyond the clustering's are solved in a child while it clusters
+        same &= np.allclose(forked.modes.vectors, alone.modes.vectors, atol=1e-10)
         strip = lambda tree: [{k: v for k, v in node.items() if k != "p"} for node in tree]
         same &= strip(forked.hierarchy) == strip(alone.hierarchy)
         for x, y in zip(forked.hierarchy, alone.hierarchy):

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from modalparts import InputError, arap_hessian, compute_modes, neighborhood
-from modalparts.analysis.modes import available_backends, rigid_motions
+from modalparts.analysis.modes import available_backends, lowest_first, rigid_motions
 
 from shapes import capsule_chain
 
@@ -24,6 +24,31 @@ def test_residuals_orthogonality_and_order(chain, backend):
     assert np.allclose(m.vectors.T @ m.vectors, np.eye(40), atol=1e-8)
     Z = rigid_motions(p, np.zeros(len(p), int))
     assert np.abs(Z.T @ m.vectors).max() < 1e-8
+
+
+@pytest.mark.parametrize("backend", available_backends())
+def test_the_lowest_first_then_the_rest_are_the_modes_of_one_solve(chain, backend):
+    """Two solves, the second deflating the first's vectors (the pipeline clusters on the
+    first while the second runs): the same eigenpairs as one solve, the first's columns kept."""
+    import scipy.linalg as sla
+
+    p, H = chain
+    whole = compute_modes(H, 40, points=p, backend=backend)
+    low, rest = lowest_first(H, 40, 10, points=p, backend=backend)
+    assert rest is not None and low.n_modes == 12
+    full = rest()
+    assert full.n_modes == 40 and np.array_equal(full.vectors[:, :12], low.vectors)
+    np.testing.assert_allclose(full.values, whole.values, rtol=1e-8)
+    assert (full.residuals <= 1e-8 * full.norm).all()
+    assert np.allclose(full.vectors.T @ full.vectors, np.eye(40), atol=1e-8)
+    assert np.degrees(sla.subspace_angles(full.vectors, whole.vectors)).max() < 1e-3
+    # one solve where a second would not pay or could not be trusted
+    assert lowest_first(H, 40, None, points=p)[1] is None and lowest_first(H, 40, 39, points=p)[1] is None
+    q, f, _ = capsule_chain(1, per_length=14, n_around=10)  # solved densely
+    assert lowest_first(arap_hessian(q, neighborhood(q, f)), 20, 5, points=q)[1] is None
+    q, f, _ = capsule_chain(1, per_length=60, bend=0.0)  # sparse, but round: its pairs are searched among all
+    low, rest = lowest_first(arap_hessian(q, neighborhood(q, f)), 20, 5, points=q)
+    assert rest is None and low.backend != "dense" and low.n_modes == 20
 
 
 def test_backends_and_dense_agree(chain):

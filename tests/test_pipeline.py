@@ -76,7 +76,7 @@ def test_result_contents_and_determinism():
     b = decompose(shape, n_parts=3, n_modes=30, rng=3)
     assert np.array_equal(a.labels, b.labels)
     assert a.labels.shape == (len(shape.points),) and a.face_labels.shape == (len(shape.faces),)
-    assert a.modes.n_modes == 30 and a.articulation.min() == 1.0
+    assert a.modes.n_modes == 30 and a.articulation[:a.parameters["cluster_modes"]].min() == 1.0
     assert set(a.timings) >= {"modes", "clustering", "total"}
     assert a.error_curve["counts"][-1] == OVERSEGMENTS[0]  # a given count: the merge's one start
     # every part is connected on the mesh
@@ -89,6 +89,33 @@ def test_result_contents_and_determinism():
     for j in range(a.n_parts):
         m = a.point_labels == j
         assert connected_components(W[m][:, m], directed=False)[0] == 1
+
+
+def test_the_clustering_is_redone_when_the_lowest_modes_change_with_the_others(monkeypatch, caplog):
+    """The clustering runs on the lowest modes while the others are solved; were a lowest one
+    missed by the first solve (it then sorts in among them), the parts come from all the modes
+    as if solved at once. Simulated: the first solve's lowest field handed out negated."""
+    import dataclasses
+    import logging
+
+    from modalparts import pipeline
+
+    shape, _ = chain(3)
+    plain = decompose(shape, n_modes=30, rigging=False)
+    real = pipeline.lowest_first
+
+    def flipped(*args, **kw):
+        low, rest = real(*args, **kw)
+        V = low.vectors.copy()
+        V[:, 0] *= -1.0
+        return dataclasses.replace(low, vectors=V), rest
+
+    monkeypatch.setattr(pipeline, "lowest_first", flipped)
+    with caplog.at_level(logging.INFO, logger="modalparts"):
+        again = decompose(shape, n_modes=30, rigging=False)
+    assert "clustering again" in caplog.text
+    assert np.array_equal(again.labels, plain.labels)
+    assert np.array_equal(again.modes.vectors[:, 0], plain.modes.vectors[:, 0])
 
 
 def test_point_cloud_and_subsampled_inputs_label_every_point():

@@ -20,7 +20,7 @@ from threadpoolctl import threadpool_limits
 from . import __version__
 from .analysis.articulation import articulation, group_end, weighted_rigidity
 from .analysis.energy import arap_hessian, arap_operators
-from .analysis.modes import compute_modes
+from .analysis.modes import lowest_first
 from .analysis.neighborhood import KINDS, neighborhood
 from .analysis.rigid_fit import assigned_errors, fit_data, fit_parts, local_errors
 from .beside import Beside
@@ -287,13 +287,15 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     timings = {}
     prep, W, ops, H = _hessian_stage(shape, options, timings)
     log.info("modes: computing %d eigenmodes ...", n_modes)
-    modes = compute_modes(H, n_modes, points=prep.points, rng=rng, backend=backend)
-    timings["modes"] = modes.seconds
+    # the modes that drive the clustering first; the others beside it (docs/DESIGN.md, "The modes
+    # in two solves")
+    low, rest = lowest_first(H, n_modes, cluster_modes, points=prep.points, rng=rng, backend=backend)
     # one BLAS thread after the eigensolve (docs/DESIGN.md, "One BLAS thread after the eigensolve")
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
-        params = _parameters(options, modes, max_parts=max_parts, count=count, seed=seed)
-        return _after_modes(shape, prep, W, ops, modes, params, timings, t_start)
+        later = None if rest is None else Beside(rest)
+        return _after_modes(shape, prep, W, ops, low, later, {**options, "max_parts": max_parts, "count": count},
+                            timings, t_start, seed=seed)
     finally:
         limiter.restore_original_limits()
 
@@ -355,20 +357,27 @@ def _parameters(options: dict, modes, *, max_parts: int, count: str, seed) -> di
             "stiffness": o["stiffness"] is not None, "rigging": o["rigging"], "seed": seed, "version": __version__}
 
 
-def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_start: float) -> Decomposition:
-    """Sections 5-7 on computed modes (called by :func:`decompose`, with its parameters in `params`)."""
-    t = time.perf_counter()
-    a, E = articulation(ops, modes.vectors, values=modes.values)
-    cluster_modes = params["cluster_modes"]
-    nc = modes.n_modes if cluster_modes is None else min(cluster_modes, modes.n_modes)
-    nc = group_end(modes.values, nc)  # a degenerate eigenspace is taken whole
-    rigidity = weighted_rigidity(E[:, :nc], a[:nc])
-    data = fit_data(prep.points, modes.vectors[:, :nc], a[:nc])
+def _after_modes(shape, prep, W, ops, low, later, options: dict, timings: dict, t_start: float, *,
+                 seed) -> Decomposition:
+    """Sections 5-7 (called by :func:`decompose`, with its parameters in `options`): the clustering
+    on the `low` modes while `later` (a :class:`~modalparts.beside.Beside`, or None when `low` are
+    all) computes all of them, then the stages after it on all."""
     lengths = _lengths(prep.points, W)
-    cl = cluster(data, rigidity, W, lengths, n_parts=_initial_count(modes, params), max_parts=params["max_parts"],
-                 counted=_counted(prep, W))
-    timings["clustering"] = time.perf_counter() - t
-    log.info("clustering: %d parts in %.2f s", cl.n_parts, timings["clustering"])
+    clustered = None
+    nc = _cluster_fields(low.values, options["cluster_modes"])
+    if later is None or nc < low.n_modes:  # the eigenspace at the cut ends within `low`
+        clustered = _clustered(prep, W, ops, low, nc, lengths, options, timings)
+    t = time.perf_counter()
+    modes = low if later is None else later.result()
+    timings["modes"] = low.seconds + time.perf_counter() - t  # the wall-clock the modes were waited for
+    nc_all = _cluster_fields(modes.values, options["cluster_modes"])
+    if clustered is None or nc_all != nc or not np.array_equal(modes.vectors[:, :nc], low.vectors[:, :nc]):
+        if clustered is not None:  # Lanczos missed one of the lowest the first time
+            log.info("modes: the lowest %d changed with the others; clustering again", nc)
+        nc = nc_all
+        clustered = _clustered(prep, W, ops, modes, nc, lengths, options, timings)
+    a, rigidity, data, cl = clustered
+    params = _parameters(options, modes, max_parts=options["max_parts"], count=options["count"], seed=seed)
     stage = _Stage(shape, prep, W, ops, modes, a, nc, data, lengths, timings)
     parts = _support_parts if params["count"] == "support" else _knee_parts
     point_labels, boundary, tree, forms, forms_labels, cl = parts(stage, cl, params)
@@ -393,12 +402,46 @@ def _after_modes(shape, prep, W, ops, modes, params: dict, timings: dict, t_star
         skin_weights=skin,
         skeleton=skel,
         modes=modes,
-        articulation=a,
+        articulation=_reported_articulation(ops, modes, a),
         rigidity=rigidity,
         clustering=cl,
         parameters=params,
         timings=timings,
     )
+
+
+def _cluster_fields(values: np.ndarray, cluster_modes: int | None) -> int:
+    """How many of the lowest modes drive the clustering: `cluster_modes` (None: all), up to the
+    end of the eigenspace it cuts into (a degenerate eigenspace is taken whole)."""
+    nc = len(values) if cluster_modes is None else min(cluster_modes, len(values))
+    return group_end(values, nc)
+
+
+def _clustered(prep: Prepared, W, ops, modes, nc: int, lengths, options: dict, timings: dict):
+    """Sec. 5 on the `nc` lowest `modes`: ``(a (nc,), rigidity (n,), FitData, Clustering)``, seconds
+    added to ``timings["clustering"]``. The articulation weights are those of the fields that drive it,
+    the least articulated of them weighing 1 (every stage after uses these `nc` only)."""
+    t = time.perf_counter()
+    a, E = articulation(ops, modes.vectors[:, :nc], values=modes.values[:nc])
+    data = fit_data(prep.points, modes.vectors[:, :nc], a)
+    rigidity = weighted_rigidity(E, a)
+    cl = cluster(data, rigidity, W, lengths, n_parts=_initial_count(modes, options), max_parts=options["max_parts"],
+                 counted=_counted(prep, W))
+    timings["clustering"] = timings.get("clustering", 0.0) + time.perf_counter() - t
+    log.info("clustering: %d parts in %.2f s", cl.n_parts, time.perf_counter() - t)
+    return a, rigidity, data, cl
+
+
+def _reported_articulation(ops, modes, a: np.ndarray) -> np.ndarray:
+    """Every mode's articulation weight ``(K,)`` on the scale of `a`, the weights of the
+    fields that drove the parts (which it holds as they are)."""
+    k = len(a)
+    if k == modes.n_modes:
+        return a
+    score, _ = articulation(ops, modes.vectors, values=modes.values)
+    out = score * (a[0] / score[0])
+    out[:k] = a
+    return out
 
 
 def _counted(prep: Prepared, W: sp.spmatrix) -> np.ndarray | None:

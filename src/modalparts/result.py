@@ -32,7 +32,8 @@ class Decomposition:
         Part of every analysis point.
     modes : Modes
     articulation : (K,) float64
-        Eq. 10 weights of the modes.
+        Eq. 10 weights of the modes, normalized over the ``parameters["cluster_modes"]`` that
+        drive the parts: the least articulated of those weighs 1.
     rigidity : (n,) float64
         Weighted local rigidity error ``E_i(U)`` of every analysis point (Fig. 3).
     clustering : Clustering

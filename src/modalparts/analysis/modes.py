@@ -37,7 +37,7 @@ from threadpoolctl import ThreadpoolController, threadpool_limits
 from ..errors import InputError, SolverError, check_int
 from .articulation import DEGENERATE_RTOL, eigen_groups
 
-__all__ = ["Modes", "compute_modes", "rigid_motions", "factorize", "available_backends"]
+__all__ = ["Modes", "compute_modes", "lowest_first", "rigid_motions", "factorize", "available_backends"]
 
 log = logging.getLogger(__name__)
 LOOK_BLOCK = 8  # vectors in the search for missed eigenpairs (modes._lowest_left)
@@ -362,6 +362,23 @@ def compute_modes(
     -------
     Modes
     """
+    return lowest_first(H, n_modes, None, points=points, rng=rng, backend=backend, sigma=sigma, tol=tol)[0]
+
+
+def lowest_first(H: sp.spmatrix, n_modes: int, first: int | None, *, points: np.ndarray | None = None, rng=0,
+                 backend: str = "auto", sigma: float | None = None, tol: float = 1e-6):
+    """:func:`compute_modes` in two solves: the ``first + 2`` lowest modes now, the others
+    when asked. Returns ``(low, rest)``: `low` a :class:`Modes` of those lowest (uncut, so
+    a caller sees where their eigenspaces end) and ``rest()`` the :class:`Modes` of all
+    `n_modes`, whose first columns are `low`'s (the same arrays), unless Lanczos missed one
+    of them, which then sorts in among them. The second solve runs on the first's
+    factorization, orthogonal to its vectors, so the two cost about one solve of all; what
+    needs only the lowest modes (Sec. 5's clustering, driven by 20) runs in the meantime
+    (the pipeline, on another core). ``rest()`` computes alike here or in a forked child (its
+    own random stream, one BLAS thread). `rest` is None where the modes come in one solve,
+    `low` then all of them: `first` None or not below `n_modes`, a shape solved densely, or
+    one whose eigenspaces may be degenerate (:func:`may_be_degenerate`: its missed partners
+    are looked for among all the modes at once)."""
     t0 = time.perf_counter()
     n_modes = check_int(n_modes, "n_modes", 1)
     rng = np.random.default_rng(rng)
@@ -371,15 +388,48 @@ def compute_modes(
     n_modes, dense = _solvable(n_modes, dim, available)
     hnorm = _spectral_norm(H, rng)
     n_solve = min(n_modes + 1, available)  # one more, to see the eigenspace at the cut
+    n_low = None if first is None else check_int(first, "first", 1) + 2  # its eigenspace seen to end
+
+    def finished(values, vectors, backend_used, keep, seconds):
+        return _finished(H, values, vectors, keep, hnorm, n_comp, nullity, backend_used, seconds)
+
     if dense:
         values, vectors, backend_used = _dense_modes(H, Z, n_solve)
+        return finished(values, vectors, backend_used, n_modes, time.perf_counter() - t0), None
+    shift = -1e-7 * hnorm if sigma is None else float(sigma)
+    degenerate = may_be_degenerate(points, comp, n_comp)
+    if n_low is None or n_low >= n_solve or degenerate:
+        values, vectors, backend_used = _sparse_modes(H, Z, n_solve, shift, backend, rng, tol, lambda: degenerate)
+        return finished(values, vectors, backend_used, n_modes, time.perf_counter() - t0), None
+    solve, backend_used = _factorized(H, shift, backend)
+    with _solver_blas_single_threaded():
+        values, vectors = _lanczos(H, shift, solve, Z, n_low, rng, tol)
+    order = np.argsort(values, kind="stable")
+    values, vectors = values[order], vectors[:, order]
+    low = finished(values, vectors, backend_used, None, time.perf_counter() - t0)
+    seed = int(rng.integers(2**63))  # drawn here: the same stream wherever rest() runs
+
+    def rest() -> Modes:
+        t = time.perf_counter()
+        with threadpool_limits(limits=1, user_api="blas"):  # the same rounding in a child as here
+            more, vecs = _lanczos(H, shift, solve, np.hstack([Z, vectors]), n_solve - n_low,
+                                  np.random.default_rng(seed), tol)
+        allv, allV = np.concatenate([values, more]), np.hstack([vectors, vecs])
+        order = np.argsort(allv, kind="stable")
+        return finished(allv[order], allV[:, order], backend_used, n_modes,
+                        low.seconds + time.perf_counter() - t)
+
+    return low, rest
+
+
+def _finished(H, values, vectors, keep, hnorm, n_comp, nullity, backend_used, seconds) -> Modes:
+    """The :class:`Modes` of ascending eigenpairs: the first `keep` (:func:`_cut_whole`; None: all),
+    their signs fixed and their residuals measured."""
+    if keep is None:
+        vectors = _normalize_signs(np.ascontiguousarray(vectors))
     else:
-        shift = -1e-7 * hnorm if sigma is None else float(sigma)
-        values, vectors, backend_used = _sparse_modes(H, Z, n_solve, shift, backend, rng, tol,
-                                                      lambda: may_be_degenerate(points, comp, n_comp))
-    values, vectors = _cut_whole(values, vectors, n_modes)
+        values, vectors = _cut_whole(values, vectors, keep)
     residuals = np.linalg.norm(H @ vectors - vectors * values, axis=0)
-    seconds = time.perf_counter() - t0
     log.info(
         "modes: %d in %.2f s (%s), lambda %.3g..%.3g, max residual %.1e |H|",
         len(values), seconds, backend_used, values[0], values[-1], residuals.max() / hnorm,
@@ -430,16 +480,21 @@ def _sparse_modes(H: sp.csr_matrix, Z: np.ndarray, n: int, shift: float, backend
     """The `n` eigenpairs of `H` nearest `shift` orthogonal to `Z` by shift-invert Lanczos, with
     Lanczos's missed partners searched for when ``search_missed()`` (:func:`may_be_degenerate`):
     ``(values (n,) ascending, vectors (3N, n), backend)``."""
-    A = (H - shift * sp.eye(H.shape[0], format="csr")).tocsc()
-    backend = _imported(backend)
-    with threadpool_limits(limits=1, user_api="blas"):
-        solve, backend_used = factorize(A, backend)
+    solve, backend_used = _factorized(H, shift, backend)
     with _solver_blas_single_threaded():
         vals, vecs = _lanczos(H, shift, solve, Z, n, rng, tol)
         if search_missed():
             vals, vecs = _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol)
     order = np.argsort(vals)
     return vals[order], vecs[:, order], backend_used
+
+
+def _factorized(H: sp.csr_matrix, shift: float, backend: str):
+    """:func:`factorize` of ``H - shift I`` on one BLAS thread: ``(solve, backend used)``."""
+    A = (H - shift * sp.eye(H.shape[0], format="csr")).tocsc()
+    backend = _imported(backend)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return factorize(A, backend)
 
 
 def _cut_whole(values: np.ndarray, vectors: np.ndarray, n_modes: int):
