@@ -73,9 +73,10 @@ def test_switched_off_it_runs_in_process(monkeypatch):
 
 @needs_fork
 def test_a_decomposition_is_the_same_forked_or_not():
-    """The modes above the clustering's are solved, and the automatic count's second and third starts
-    merged, in children: the same modes, parts and tree as all in-process; P to rounding (BLAS kernels round by the alignment of their
-    arrays, which differs between any two runs in one process, forked or not)."""
+    """The modes above the clustering's are solved, and the automatic count's second and third
+    starts merged, in children: the same modes, parts and tree as all in-process; P to rounding
+    (BLAS kernels round by the alignment of their arrays, which differs between any two runs in
+    one process, forked or not)."""
     out, _ = _fresh("""
         import numpy as np
         from modalparts import Shape, beside, decompose
