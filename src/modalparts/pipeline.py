@@ -73,6 +73,11 @@ def _lengths(points: np.ndarray, W: sp.spmatrix) -> sp.csr_matrix:
     return sp.csr_matrix((np.maximum(d, 1e-300), (c.row, c.col)), shape=W.shape)
 
 
+def _stage_cut(shape, prep: Prepared, W) -> dict:
+    """:func:`_crease_cut` of `shape` analysed at `prep`."""
+    return _crease_cut(shape.points, shape.faces, prep.points, prep.faces, prep.vertex_map, W, prep.subsampled)
+
+
 def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsampled) -> dict:
     """The graph, normals and thickness of :func:`modalparts.segmentation.creases.snap_to_creases` on the
     analysis `points`, as its keyword arguments ``edges`` ``(E, 2)``, ``normals`` ``(n, 3)``
@@ -293,7 +298,8 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     # one BLAS thread after the eigensolve (docs/DESIGN.md, "One BLAS thread after the eigensolve")
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
-        later = None if rest is None else Beside(rest)
+        # beside the clustering: the other modes, and the crease cut (geometry only) the stages after it need
+        later = None if rest is None else Beside(lambda: (rest(), _stage_cut(shape, prep, W)))
         return _after_modes(shape, prep, W, ops, low, later, {**options, "max_parts": max_parts, "count": count},
                             timings, t_start, seed=seed)
     finally:
@@ -368,7 +374,9 @@ def _after_modes(shape, prep, W, ops, low, later, options: dict, timings: dict, 
     if later is None or nc < low.n_modes:  # the eigenspace at the cut ends within `low`
         clustered = _clustered(prep, W, ops, low, nc, lengths, options, timings)
     t = time.perf_counter()
-    modes = low if later is None else later.result()
+    modes, cache = low, {}
+    if later is not None:
+        modes, cache["cut"] = later.result()
     timings["modes"] = low.seconds + time.perf_counter() - t  # the wall-clock the modes were waited for
     nc_all = _cluster_fields(modes.values, options["cluster_modes"])
     if clustered is None or nc_all != nc or not np.array_equal(modes.vectors[:, :nc], low.vectors[:, :nc]):
@@ -378,7 +386,7 @@ def _after_modes(shape, prep, W, ops, low, later, options: dict, timings: dict, 
         clustered = _clustered(prep, W, ops, modes, nc, lengths, options, timings)
     a, rigidity, data, cl = clustered
     params = _parameters(options, modes, max_parts=options["max_parts"], count=options["count"], seed=seed)
-    stage = _Stage(shape, prep, W, ops, modes, a, nc, data, lengths, timings)
+    stage = _Stage(shape, prep, W, ops, modes, a, nc, data, lengths, timings, cache)
     parts = _support_parts if params["count"] == "support" else _knee_parts
     point_labels, boundary, tree, forms, forms_labels, cl = parts(stage, cl, params)
     point_labels = _labelled(prep.points, point_labels)
@@ -669,11 +677,9 @@ class _Stage:
     cache: dict = dataclasses.field(default_factory=dict)
 
     def crease_cut(self) -> dict:
-        """:func:`_crease_cut` of the analysis points, computed once."""
+        """:func:`_crease_cut` of the analysis points, computed once (or beside the clustering)."""
         if "cut" not in self.cache:
-            p = self.prep
-            self.cache["cut"] = _crease_cut(self.shape.points, self.shape.faces, p.points, p.faces, p.vertex_map,
-                                            self.W, p.subsampled)
+            self.cache["cut"] = _stage_cut(self.shape, self.prep, self.W)
         return self.cache["cut"]
 
     def small_merged(self, labels: np.ndarray) -> np.ndarray:
