@@ -97,3 +97,31 @@ def test_a_decomposition_is_the_same_forked_or_not():
         print(bool(same), forked.n_parts)
     """)
     assert out.split()[0] == "True"
+
+
+@needs_fork
+def test_the_rig_files_written_beside_the_others_are_those_written_in_process(tmp_path):
+    """The rig's files are written in a child while the parent writes the others and the
+    preview: the same folder, byte for byte, as all written in-process."""
+    out, _ = _fresh(f"""
+        from pathlib import Path
+        from modalparts import Shape, beside, decompose, outputs
+        from tests.shapes import capsule_chain
+        forked = []
+        class Spy(beside.Beside):
+            def __init__(self, fn):
+                super().__init__(fn)
+                forked.append(self.forked)
+        outputs.Beside = Spy
+        p, f, _ = capsule_chain(2)
+        dec = decompose(Shape(p, f), n_modes=20)
+        outputs.write_outputs(dec, Path({str(tmp_path / "forked")!r}))
+        beside.ENABLED = False
+        outputs.write_outputs(dec, Path({str(tmp_path / "alone")!r}))
+        print(forked)
+    """)
+    assert out.split() == ["[True,", "False]"]
+    names = sorted(p.name for p in (tmp_path / "forked").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / "alone").iterdir()) and "rig.txt" in names
+    for name in ("weights.npy", "skeleton.json", "rig.glb", "skeleton.bvh", "rig.txt", "labels.txt"):
+        assert (tmp_path / "forked" / name).read_bytes() == (tmp_path / "alone" / name).read_bytes(), name

@@ -11,6 +11,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from .beside import Beside
+
 __all__ = ["RESULT_FILES", "staged", "write_outputs", "write_rig_files"]
 
 log = logging.getLogger("modalparts")
@@ -52,6 +54,10 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
     t = time.perf_counter()
     outdir.mkdir(parents=True, exist_ok=True)
     with staged(outdir) as (tmp, names):
+        rig = None  # the rig's files are written beside the others and the preview (a cloud's rig.txt: seconds)
+        if dec.skeleton is not None:
+            rig = Beside(lambda: write_rig_files(tmp, dec.shape.points, dec.shape.faces, dec.skeleton,
+                                                 dec.skin_weights))
         write_labels(tmp / "labels.txt", dec.labels)
         names.append("labels.txt")
         if dec.face_labels is not None:  # one label per face of the file, a quad's two triangles one
@@ -62,12 +68,12 @@ def write_outputs(dec, outdir: Path, *, preview: bool = True) -> list[Path]:
         names.append("parts.ply")
         save_state(tmp / "modes.npz", dec)
         names.append("modes.npz")
-        if dec.skeleton is not None:
-            names += write_rig_files(tmp, dec.shape.points, dec.shape.faces, dec.skeleton, dec.skin_weights)
         if preview:
             log.info("writing preview.png ...")
             render_preview(dec, tmp / "preview.png")
             names.append("preview.png")
+        if rig is not None:
+            names += rig.result()
         # the wall-clock accounted for: loading and writing (the summary itself aside) beside the stages
         dec.timings["write"] = time.perf_counter() - t
         dec.timings["io"] = dec.timings.get("load", 0.0) + dec.timings["write"]
