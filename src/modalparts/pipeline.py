@@ -292,15 +292,12 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     timings = {}
     prep, W, ops, H = _hessian_stage(shape, options, timings)
     log.info("modes: computing %d eigenmodes ...", n_modes)
-    # the modes that drive the clustering first; the others beside it (docs/DESIGN.md, "The modes
-    # in two solves")
+    # the clustering's modes first, the others beside it (docs/DESIGN.md, "The modes in two solves")
     low, rest = lowest_first(H, n_modes, cluster_modes, points=prep.points, rng=rng, backend=backend)
     # one BLAS thread after the eigensolve (docs/DESIGN.md, "One BLAS thread after the eigensolve")
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
-        # beside the clustering: the other modes, and the crease cut (geometry only) the stages after it need
-        later = None if rest is None else Beside(lambda: (rest(), _stage_cut(shape, prep, W)))
-        return _after_modes(shape, prep, W, ops, low, later, {**options, "max_parts": max_parts, "count": count},
+        return _after_modes(shape, prep, W, ops, low, rest, {**options, "max_parts": max_parts, "count": count},
                             timings, t_start, seed=seed)
     finally:
         limiter.restore_original_limits()
@@ -363,11 +360,13 @@ def _parameters(options: dict, modes, *, max_parts: int, count: str, seed) -> di
             "stiffness": o["stiffness"] is not None, "rigging": o["rigging"], "seed": seed, "version": __version__}
 
 
-def _after_modes(shape, prep, W, ops, low, later, options: dict, timings: dict, t_start: float, *,
+def _after_modes(shape, prep, W, ops, low, rest, options: dict, timings: dict, t_start: float, *,
                  seed) -> Decomposition:
     """Sections 5-7 (called by :func:`decompose`, with its parameters in `options`): the clustering
-    on the `low` modes while `later` (a :class:`~modalparts.beside.Beside`, or None when `low` are
-    all) computes all of them, then the stages after it on all."""
+    on the `low` modes while ``rest()`` (:func:`modalparts.analysis.modes.lowest_first`; None when
+    `low` are all) computes all of them beside it, then the stages after it on all."""
+    # beside the clustering: the other modes, and the crease cut (geometry only) the stages after it need
+    later = None if rest is None else Beside(lambda: (rest(), _stage_cut(shape, prep, W)))
     lengths = _lengths(prep.points, W)
     clustered = None
     nc = _cluster_fields(low.values, options["cluster_modes"])
