@@ -358,3 +358,70 @@ def test_the_up_axis_is_the_formats(tmp_path):
         shape = load(path)
         assert (shape.up is None) if up is None else np.array_equal(shape.up, up), suffix
         assert np.allclose(np.ptp(shape.points, axis=0), [1.0, 2.0, 3.0]), suffix  # coordinates as written
+
+
+# --- valid files that were misread (a probe of odd files as users have them) ---------------------------------
+
+
+def _ball_texts(ball):
+    xyz = ["{:.17g} {:.17g} {:.17g}".format(*v) for v in ball.vertices]
+    obj = "".join(f"v {v}\n" for v in xyz) + "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in ball.faces)
+    off = f"OFF\n{len(xyz)} {len(ball.faces)} 0\n" + "".join(f"{v}\n" for v in xyz)
+    off += "".join(f"3 {a} {b} {c}\n" for a, b, c in ball.faces)
+    cloud = "x y z\n// exported by a scanner\n" + "".join(v.replace(" ", ";") + "\n" for v in xyz)
+    return {"m.obj": obj, "m.off": off, "m.xyz": cloud}
+
+
+def test_a_byte_order_mark_before_the_first_line_is_no_text(tmp_path):
+    """Editors write a UTF-8 byte-order mark first: an OBJ whose first line is a vertex lost that
+    vertex and every face pointed one vertex off; a .gltf with one was refused. A text cloud's
+    header of column names, // comments and ';' separators are read too."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    for name, text in _ball_texts(ball).items():
+        (tmp_path / name).write_bytes(b"\xef\xbb\xbf" + text.encode())
+        shape = load(tmp_path / name)
+        np.testing.assert_allclose(shape.points, ball.vertices)
+        assert name == "m.xyz" or np.array_equal(shape.faces, ball.faces)
+    g, blob, ix = _gltf({"pos": (ball.vertices.astype(np.float32), pygltflib.ARRAY_BUFFER),
+                         "tri": (ball.faces.astype(np.uint32).ravel(), pygltflib.ELEMENT_ARRAY_BUFFER)})
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
+    g.buffers[0].uri = "m.bin"
+    (tmp_path / "m.bin").write_bytes(blob)
+    g.save_json(str(tmp_path / "m.gltf"))
+    (tmp_path / "m.gltf").write_bytes(b"\xef\xbb\xbf" + (tmp_path / "m.gltf").read_bytes())
+    assert len(load(tmp_path / "m.gltf").points) == len(ball.vertices)
+
+
+@pytest.mark.parametrize("kind", ["fan", "sparse"])
+def test_gltf_content_the_reader_would_misread_is_said(tmp_path, kind, capsys):
+    """trimesh drops triangle fans (a valid file was 'no geometry') and ignores sparse accessors'
+    substitutions (a sphere whose upper half the sparse values hold came out a hemisphere, exit 0)."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    top = np.flatnonzero(ball.vertices[:, 2] > 0).astype(np.uint16)
+    base = ball.vertices.astype(np.float32)
+    base[top, 2] = 0.0
+    g, blob, ix = _gltf({"pos": (base, pygltflib.ARRAY_BUFFER),
+                         "tri": (ball.faces.astype(np.uint32).ravel(), pygltflib.ELEMENT_ARRAY_BUFFER),
+                         "which": (top, None), "values": (ball.vertices[top].astype(np.float32), None)})
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    if kind == "fan":
+        g.meshes[0].primitives[0].mode = pygltflib.TRIANGLE_FAN
+    else:  # one bufferView per array, in order
+        g.accessors[ix["pos"]].sparse = pygltflib.Sparse(
+            count=len(top), indices=pygltflib.AccessorSparseIndices(bufferView=ix["which"],
+                                                                    componentType=pygltflib.UNSIGNED_SHORT),
+            values=pygltflib.AccessorSparseValues(bufferView=ix["values"]))
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
+    g.set_binary_blob(blob)
+    g.save_binary(str(tmp_path / "m.glb"))
+    assert main(["-q", "decompose", str(tmp_path / "m.glb"), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and ("triangle fans" if kind == "fan" else "sparse accessors") in err[0]
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
+def test_complex_coordinates_are_said(tmp_path):
+    np.save(tmp_path / "c.npy", np.ones((100, 3), np.complex128) * (1 + 2j))
+    with pytest.raises(InputError, match="complex numbers"):
+        load(tmp_path / "c.npy")

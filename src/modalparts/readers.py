@@ -104,7 +104,10 @@ def up_axis(path) -> np.ndarray | None:
 def _read(path: Path, suffix: str):
     """``(points, faces, polygon_of)`` as the file of that suffix holds them."""
     if suffix == ".npy":
-        return np.load(path, allow_pickle=False), None, None
+        array = np.load(path, allow_pickle=False)
+        if np.iscomplexobj(array):
+            raise InputError(f"{path.name} holds complex numbers, not coordinates")
+        return array, None, None
     if suffix in (".xyz", ".pts", ".txt"):
         return _load_text_points(path), None, None
     if suffix in _READERS:
@@ -113,11 +116,11 @@ def _read(path: Path, suffix: str):
 
 
 def _load_text_points(path: Path) -> np.ndarray:
-    rows = []
-    with open(path, encoding="utf-8", errors="replace") as fh:
+    rows, headed = [], False
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:  # -sig: a byte-order mark is no text
         for lineno, line in enumerate(fh, 1):
-            parts = line.replace(",", " ").split()
-            if not parts or parts[0].startswith("#"):
+            parts = line.replace(",", " ").replace(";", " ").split()
+            if not parts or parts[0].startswith(("#", "//")):
                 continue
             if len(parts) < 3:
                 if not rows and len(parts) == 1:
@@ -126,6 +129,9 @@ def _load_text_points(path: Path) -> np.ndarray:
             try:
                 rows.append([float(v) for v in parts[:3]])
             except ValueError:
+                if not rows and not headed:  # a header of column names ("x y z")
+                    headed = True
+                    continue
                 raise InputError(
                     f"{path.name}, line {lineno}: not a number in {line.strip()!r}"
                 ) from None
@@ -202,10 +208,20 @@ def _strips(index: np.ndarray) -> np.ndarray:
     return tri[ok]
 
 
+_BOM = b"\xef\xbb\xbf"
+
+
+def _text_bytes(path: Path) -> bytes:
+    """A text format's bytes without the UTF-8 byte-order mark some editors write first (an
+    OBJ's first ``v`` line after it was no vertex line, and every face pointed one vertex off)."""
+    data = path.read_bytes()
+    return data[len(_BOM):] if data.startswith(_BOM) else data
+
+
 def _load_obj(path: Path):
     """OBJ's ``v`` lines (one vertex each, in file order) and ``f`` lines (their
     polygons, triangulated here: trimesh reorders faces and repeats vertices per material)."""
-    data = path.read_bytes()
+    data = _text_bytes(path)
     vlines = re.findall(rb"^[ \t]*v[ \t]([^\r\n#]*)", data, re.M)
     flines = re.findall(rb"^[ \t]*f[ \t]([^\r\n#]*)", data, re.M)
     values, start, count = _token_rows(b"\n".join(vlines))
@@ -231,7 +247,7 @@ def _load_obj(path: Path):
 def _load_off(path: Path):
     """OFF's vertices and polygons (``n i1 .. in`` per face line, colours after
     them ignored), read here so polygons keep their file order."""
-    text = re.sub(rb"#[^\n]*", b"", path.read_bytes())
+    text = re.sub(rb"#[^\n]*", b"", _text_bytes(path))
     head = re.match(rb"\s*[A-Z0-9]*OFF", text)
     if head is None:
         raise InputError(f"cannot read {path.name}: not an OFF file (no OFF header)")
@@ -487,7 +503,11 @@ def _gltf_source(path: Path, suffix: str):
         except ImportError:
             raise InputError(f"{path.name} is Draco-compressed ({_DRACO}): reading it needs DracoPy "
                              "(pip install DracoPy)") from None
-    if not _unskin(header):
+    unread = _misread(header)
+    if unread:
+        raise InputError(f"cannot read {path.name}: it holds {unread}, which the glTF reader (trimesh) would "
+                         "misread")
+    if not _unskin(header) and not data.startswith(_BOM):  # else rewritten (trimesh refuses a BOM)
         return path, {"resolver": _gltf_resolver(path)}, draco
     text = json.dumps(header).encode()
     if suffix == ".glb":
@@ -548,6 +568,21 @@ def _needs_draco(header: dict) -> bool:
             ):
                 return True
     return False
+
+
+def _misread(header: dict) -> str | None:
+    """What of a glTF's meshes trimesh reads wrongly without a word, or None: positions or
+    indices in a sparse accessor (it ignores the substitutions: a wrong shape) or triangle
+    fans (primitive mode 6: dropped)."""
+    accessors = header.get("accessors", [])
+    for mesh in header.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            if prim.get("mode") == 6:
+                return "triangle fans (primitive mode 6)"
+            used = (prim.get("attributes", {}).get("POSITION"), prim.get("indices"))
+            if any(isinstance(a, int) and 0 <= a < len(accessors) and "sparse" in accessors[a] for a in used):
+                return "sparse accessors (accessor.sparse) for its positions or indices"
+    return None
 
 
 def _unskin(header: dict) -> bool:
