@@ -349,14 +349,15 @@ def _hessian_stage(shape: Shape, options: dict, timings: dict):
     return prep, W, ops, H
 
 
-def _parameters(options: dict, modes, *, max_parts: int, count: str, seed) -> dict:
-    """The parameters a :class:`Decomposition` records: :func:`decompose`'s, as used."""
+def _parameters(options: dict, modes, *, seed) -> dict:
+    """The parameters a :class:`Decomposition` records: :func:`decompose`'s, as used (`options`
+    with `max_parts` and `count` as checked)."""
     o = options
     return {"n_modes": int(modes.n_modes), "n_parts": o["n_parts"], "initial_parts": o["initial_parts"],
-            "max_parts": max_parts, "neighborhood": o["neighborhood_kind"], "radius": o["radius"], "k": o["k"],
+            "max_parts": o["max_parts"], "neighborhood": o["neighborhood_kind"], "radius": o["radius"], "k": o["k"],
             "max_points": o["max_points"],
             "backend": modes.backend, "refine": o["refine"], "hierarchy": o["hierarchy"], "creases": o["creases"],
-            "cluster_modes": o["cluster_modes"], "count": count,
+            "cluster_modes": o["cluster_modes"], "count": o["count"],
             "stiffness": o["stiffness"] is not None, "rigging": o["rigging"], "seed": seed, "version": __version__}
 
 
@@ -365,17 +366,16 @@ def _after_modes(shape, prep, W, ops, low, rest, options: dict, timings: dict, t
     """Sections 5-7 (called by :func:`decompose`, with its parameters in `options`): the clustering
     on the `low` modes while ``rest()`` (:func:`modalparts.analysis.modes.lowest_first`; None when
     `low` are all) computes all of them beside it, then the stages after it on all."""
-    # beside the clustering: the other modes, and the crease cut (geometry only) the stages after it need
-    later = None if rest is None else Beside(lambda: (rest(), _stage_cut(shape, prep, W)))
+    later = None if rest is None else Beside(lambda: _beside_clustering(rest, shape, prep, W, ops))
     lengths = _lengths(prep.points, W)
     clustered = None
     nc = _cluster_fields(low.values, options["cluster_modes"])
     if later is None or nc < low.n_modes:  # the eigenspace at the cut ends within `low`
         clustered = _clustered(prep, W, ops, low, nc, lengths, options, timings)
     t = time.perf_counter()
-    modes, cache = low, {}
+    modes, cache, scores = low, {}, None
     if later is not None:
-        modes, cache["cut"] = later.result()
+        modes, cache["cut"], scores = later.result()
     timings["modes"] = low.seconds + time.perf_counter() - t  # the wall-clock the modes were waited for
     nc_all = _cluster_fields(modes.values, options["cluster_modes"])
     if clustered is None or nc_all != nc or not np.array_equal(modes.vectors[:, :nc], low.vectors[:, :nc]):
@@ -384,7 +384,7 @@ def _after_modes(shape, prep, W, ops, low, rest, options: dict, timings: dict, t
         nc = nc_all
         clustered = _clustered(prep, W, ops, modes, nc, lengths, options, timings)
     a, rigidity, data, cl = clustered
-    params = _parameters(options, modes, max_parts=options["max_parts"], count=options["count"], seed=seed)
+    params = _parameters(options, modes, seed=seed)
     stage = _Stage(shape, prep, W, ops, modes, a, nc, data, lengths, timings, cache)
     parts = _support_parts if params["count"] == "support" else _knee_parts
     point_labels, boundary, tree, forms, forms_labels, cl = parts(stage, cl, params)
@@ -409,7 +409,7 @@ def _after_modes(shape, prep, W, ops, low, rest, options: dict, timings: dict, t
         skin_weights=skin,
         skeleton=skel,
         modes=modes,
-        articulation=_reported_articulation(ops, modes, a),
+        articulation=_reported_articulation(ops, modes, a, scores),
         rigidity=rigidity,
         clustering=cl,
         parameters=params,
@@ -439,13 +439,22 @@ def _clustered(prep: Prepared, W, ops, modes, nc: int, lengths, options: dict, t
     return a, rigidity, data, cl
 
 
-def _reported_articulation(ops, modes, a: np.ndarray) -> np.ndarray:
+def _beside_clustering(rest, shape, prep: Prepared, W, ops):
+    """What is computed beside the clustering (:func:`_after_modes`): all the modes (``rest()``),
+    the crease cut the stages after it need (geometry only) and every mode's Eq. 10 score
+    (:func:`_reported_articulation`)."""
+    modes = rest()
+    return modes, _stage_cut(shape, prep, W), articulation(ops, modes.vectors, values=modes.values)[0]
+
+
+def _reported_articulation(ops, modes, a: np.ndarray, scores: np.ndarray | None = None) -> np.ndarray:
     """Every mode's articulation weight ``(K,)`` on the scale of `a`, the weights of the
-    fields that drove the parts (which it holds as they are)."""
+    fields that drove the parts (which it holds as they are); `scores`, every mode's Eq. 10
+    weight on any scale, if known."""
     k = len(a)
     if k == modes.n_modes:
         return a
-    score, _ = articulation(ops, modes.vectors, values=modes.values)
+    score = articulation(ops, modes.vectors, values=modes.values)[0] if scores is None else scores
     out = score * (a[0] / score[0])
     out[:k] = a
     return out
