@@ -559,29 +559,38 @@ def _needs_draco(header: dict) -> bool:
         return True
     if _DRACO not in header.get("extensionsUsed", []):
         return False
-    accessors = header.get("accessors", [])
-    for mesh in header.get("meshes", []):
-        for prim in mesh.get("primitives", []):
-            at = prim.get("attributes", {}).get("POSITION")
-            if _DRACO in prim.get("extensions", {}) and not (
-                isinstance(at, int) and 0 <= at < len(accessors) and "bufferView" in accessors[at]
-            ):
-                return True
+    for prim in _primitives(header):
+        if _DRACO in prim.get("extensions", {}) and "bufferView" not in _accessor(header, _position(prim)):
+            return True
     return False
+
+
+def _primitives(header: dict):
+    """Every primitive of every mesh of a glTF's JSON."""
+    for mesh in header.get("meshes", []):
+        yield from mesh.get("primitives", [])
+
+
+def _position(prim: dict):
+    """A primitive's POSITION accessor index (None where it has none)."""
+    return prim.get("attributes", {}).get("POSITION")
+
+
+def _accessor(header: dict, index) -> dict:
+    """Accessor `index` of a glTF's JSON, or ``{}`` where there is none such."""
+    accessors = header.get("accessors", [])
+    return accessors[index] if isinstance(index, int) and 0 <= index < len(accessors) else {}
 
 
 def _misread(header: dict) -> str | None:
     """What of a glTF's meshes trimesh reads wrongly without a word, or None: positions or
     indices in a sparse accessor (it ignores the substitutions: a wrong shape) or triangle
     fans (primitive mode 6: dropped)."""
-    accessors = header.get("accessors", [])
-    for mesh in header.get("meshes", []):
-        for prim in mesh.get("primitives", []):
-            if prim.get("mode") == 6:
-                return "triangle fans (primitive mode 6)"
-            used = (prim.get("attributes", {}).get("POSITION"), prim.get("indices"))
-            if any(isinstance(a, int) and 0 <= a < len(accessors) and "sparse" in accessors[a] for a in used):
-                return "sparse accessors (accessor.sparse) for its positions or indices"
+    for prim in _primitives(header):
+        if prim.get("mode") == 6:
+            return "triangle fans (primitive mode 6)"
+        if any("sparse" in _accessor(header, i) for i in (_position(prim), prim.get("indices"))):
+            return "sparse accessors (accessor.sparse) for its positions or indices"
     return None
 
 
