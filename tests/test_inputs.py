@@ -393,10 +393,57 @@ def test_a_byte_order_mark_before_the_first_line_is_no_text(tmp_path):
     assert len(load(tmp_path / "m.gltf").points) == len(ball.vertices)
 
 
-@pytest.mark.parametrize("kind", ["fan", "sparse"])
-def test_gltf_content_the_reader_would_misread_is_said(tmp_path, kind, capsys):
-    """trimesh drops triangle fans (a valid file was 'no geometry') and ignores sparse accessors'
-    substitutions (a sphere whose upper half the sparse values hold came out a hemisphere, exit 0)."""
+def _rare_layouts(ball):
+    """name -> (file name, bytes): valid files in layouts that were misread or refused."""
+    texts = _ball_texts(ball)
+    obj, off = texts["m.obj"], texts["m.off"]
+    body = off.split("\n", 1)[1]
+    four = "".join(f"{2 * float(x)} {2 * float(y)} {2 * float(z)} 2\n" for x, y, z in ball.vertices)
+    ply = trimesh.Trimesh(ball.vertices, ball.faces, process=False).export(file_type="ply", encoding="ascii")
+    return {
+        "obj, CR-only line ends (old Mac)": ("m.obj", obj.replace("\n", "\r").encode()),
+        "obj, CRLF line ends": ("m.obj", obj.replace("\n", "\r\n").encode()),
+        "obj, backslash continuations": ("m.obj", obj.replace("f ", "f \\\n  ").replace("v ", "v \\ \n").encode()),
+        "off, lowercase header": ("m.off", ("off\n" + body).encode()),
+        "off, nOFF with its dimension": ("m.off", ("nOFF\n3\n" + body).encode()),
+        "off, 4OFF homogeneous": ("m.off", (f"4OFF\n{len(ball.vertices)} {len(ball.faces)} 0\n" + four
+                                           + "\n".join(body.splitlines()[1 + len(ball.vertices):]) + "\n").encode()),
+        "off, CR-only": ("m.off", off.replace("\n", "\r").encode()),
+        "ply, a comment naming end_header": ("m.ply", ply.replace(b"ply\n", b"ply\ncomment ends at end_header\n", 1)),
+    }
+
+
+@pytest.mark.parametrize("case", list(_rare_layouts(trimesh.creation.icosphere(subdivisions=1))))
+def test_rare_text_layouts_are_read(tmp_path, case):
+    """Valid layouts from old tools, refused or misread before: lines ended by CR alone (one line, no
+    vertex), OBJ's backslash continuations, lowercase 'off', nOFF's dimension line, 4OFF's homogeneous
+    coordinates, a PLY comment holding the word end_header (taken for the header's end)."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    name, data = _rare_layouts(ball)[case]
+    (tmp_path / name).write_bytes(data)
+    shape = load(tmp_path / name)
+    np.testing.assert_allclose(shape.points, ball.vertices, atol=1e-7)  # the PLY holds float32
+    assert np.array_equal(shape.faces, ball.faces)
+
+
+def test_an_off_of_another_dimension_and_a_gltf_scene_that_is_not_there_are_said(tmp_path, capsys):
+    (tmp_path / "m.off").write_text("nOFF\n4\n1 1 0\n0 0 0 0\n")
+    g, blob, ix = _gltf({"pos": (np.eye(3, dtype=np.float32), pygltflib.ARRAY_BUFFER),
+                         "tri": (np.arange(3, dtype=np.uint32), pygltflib.ELEMENT_ARRAY_BUFFER)})
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 3
+    g.set_binary_blob(blob)
+    g.save_binary(str(tmp_path / "m.glb"))
+    for name, said in (("m.off", "dimension 4"), ("m.glb", "default scene 3 is not one of its 1 scenes")):
+        assert main(["-q", "decompose", str(tmp_path / name), "-o", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and said in err[0], err
+
+
+@pytest.mark.parametrize("container", [".glb", ".gltf"])
+def test_gltf_sparse_accessors_are_read_with_their_substitutions(tmp_path, container):
+    """trimesh ignores sparse accessors' substitutions: a sphere whose upper half the sparse values
+    hold came out a hemisphere, exit 0. The accessors are made plain before trimesh reads them."""
     ball = trimesh.creation.icosphere(subdivisions=1)
     top = np.flatnonzero(ball.vertices[:, 2] > 0).astype(np.uint16)
     base = ball.vertices.astype(np.float32)
@@ -405,20 +452,50 @@ def test_gltf_content_the_reader_would_misread_is_said(tmp_path, kind, capsys):
                          "tri": (ball.faces.astype(np.uint32).ravel(), pygltflib.ELEMENT_ARRAY_BUFFER),
                          "which": (top, None), "values": (ball.vertices[top].astype(np.float32), None)})
     g.meshes = [_mesh(ix, "pos", "tri")]
-    if kind == "fan":
-        g.meshes[0].primitives[0].mode = pygltflib.TRIANGLE_FAN
-    else:  # one bufferView per array, in order
-        g.accessors[ix["pos"]].sparse = pygltflib.Sparse(
-            count=len(top), indices=pygltflib.AccessorSparseIndices(bufferView=ix["which"],
-                                                                    componentType=pygltflib.UNSIGNED_SHORT),
-            values=pygltflib.AccessorSparseValues(bufferView=ix["values"]))
+    g.accessors[ix["pos"]].sparse = pygltflib.Sparse(  # one bufferView per array, in order
+        count=len(top), indices=pygltflib.AccessorSparseIndices(bufferView=ix["which"],
+                                                                componentType=pygltflib.UNSIGNED_SHORT),
+        values=pygltflib.AccessorSparseValues(bufferView=ix["values"]))
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
+    if container == ".glb":
+        g.set_binary_blob(blob)
+        g.save_binary(str(tmp_path / "m.glb"))
+    else:
+        g.buffers[0].uri = "m.bin"
+        (tmp_path / "m.bin").write_bytes(blob)
+        g.save_json(str(tmp_path / "m.gltf"))
+    shape = load(tmp_path / f"m{container}")
+    np.testing.assert_allclose(shape.points, ball.vertices, atol=1e-6)
+    assert np.array_equal(shape.faces, ball.faces)
+
+
+def test_gltf_triangle_fans_are_read_as_triangles(tmp_path):
+    """trimesh drops triangle fans (primitive mode 6): a valid file was 'holds no geometry'. A closed
+    bipyramid of two fans, one indexed and one not, is read as its triangles and decomposed."""
+    n = 24
+    ring = np.column_stack([np.cos(2 * np.pi * np.arange(n) / n), np.sin(2 * np.pi * np.arange(n) / n),
+                            np.zeros(n)])
+    upper = np.vstack([[0.0, 0.0, 1.5], ring]).astype(np.float32)  # fan order, no indices: 0, 1..n, then 1
+    upper = np.vstack([upper, upper[1:2]])
+    lower = np.vstack([[0.0, 0.0, -1.5], ring]).astype(np.float32)
+    fan = np.r_[0, np.arange(n, 0, -1), n].astype(np.uint32)  # the other way round: outward normals
+    g, blob, ix = _gltf({"up": (upper, pygltflib.ARRAY_BUFFER), "low": (lower, pygltflib.ARRAY_BUFFER),
+                         "fan": (fan, pygltflib.ELEMENT_ARRAY_BUFFER)})
+    g.meshes = [pygltflib.Mesh(primitives=[
+        pygltflib.Primitive(attributes=pygltflib.Attributes(POSITION=ix["up"]), mode=pygltflib.TRIANGLE_FAN),
+        pygltflib.Primitive(attributes=pygltflib.Attributes(POSITION=ix["low"]), indices=ix["fan"],
+                            mode=pygltflib.TRIANGLE_FAN)])]
     g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
     g.set_binary_blob(blob)
     g.save_binary(str(tmp_path / "m.glb"))
-    assert main(["-q", "decompose", str(tmp_path / "m.glb"), "-o", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and ("triangle fans" if kind == "fan" else "sparse accessors") in err[0]
-    assert not (tmp_path / "out" / "summary.json").exists()
+    shape = load(tmp_path / "m.glb")
+    assert len(shape.faces) == 2 * n
+    tri = shape.points[shape.faces]
+    volume = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6
+    area = 0.5 * n * np.sin(2 * np.pi / n)  # the ring's polygon
+    np.testing.assert_allclose(volume, 2 * area * 1.5 / 3, rtol=1e-5)  # both cones, outward
+    assert main(["-q", "decompose", str(tmp_path / "m.glb"), "-o", str(tmp_path / "out"), "--no-rig",
+                 "--no-preview"]) == 0
 
 
 def test_complex_coordinates_are_said(tmp_path):

@@ -10,6 +10,7 @@ one :class:`~modalparts.errors.InputError`. Building and validating a
 
 from __future__ import annotations
 
+import base64
 import io
 import json
 import logging
@@ -34,9 +35,10 @@ POINT_FORMATS = (".ply", ".xyz", ".pts", ".txt", ".npy")
 def read(path: Path):
     """The geometry of a mesh or point-cloud file, as the file holds it.
 
-    Meshes: OBJ, OFF, PLY (``face`` polygons and ``tristrips``), STL,
-    glTF/GLB (the default scene, node transforms applied; skinned meshes as
-    their vertices hold them, Draco-compressed ones with DracoPy). Point
+    Meshes: OBJ, OFF (also nOFF, 4OFF), PLY (``face`` polygons and
+    ``tristrips``), STL, glTF/GLB (the default scene, node transforms applied;
+    skinned meshes as their vertices hold them, sparse accessors and triangle
+    fans, Draco-compressed meshes with DracoPy). Point
     clouds: PLY without faces, XYZ / PTS / TXT text (the first three columns
     of each row), NPY ``(N, 3)``.
 
@@ -213,8 +215,11 @@ _BOM = b"\xef\xbb\xbf"
 
 def _text_bytes(path: Path) -> bytes:
     """A text format's bytes without the UTF-8 byte-order mark some editors write first (an
-    OBJ's first ``v`` line after it was no vertex line, and every face pointed one vertex off)."""
+    OBJ's first ``v`` line after it was no vertex line, and every face pointed one vertex off),
+    its lines ended by ``\\n`` (old Mac files end them by ``\\r`` alone: one line, no vertex)."""
     data = path.read_bytes()
+    if b"\r" in data:
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     return data[len(_BOM):] if data.startswith(_BOM) else data
 
 
@@ -222,6 +227,8 @@ def _load_obj(path: Path):
     """OBJ's ``v`` lines (one vertex each, in file order) and ``f`` lines (their
     polygons, triangulated here: trimesh reorders faces and repeats vertices per material)."""
     data = _text_bytes(path)
+    if b"\\" in data:  # a line ending in a backslash continues on the next
+        data = re.sub(rb"\\[ \t]*\n", b" ", data)
     vlines = re.findall(rb"^[ \t]*v[ \t]([^\r\n#]*)", data, re.M)
     flines = re.findall(rb"^[ \t]*f[ \t]([^\r\n#]*)", data, re.M)
     values, start, count = _token_rows(b"\n".join(vlines))
@@ -248,11 +255,17 @@ def _load_off(path: Path):
     """OFF's vertices and polygons (``n i1 .. in`` per face line, colours after
     them ignored), read here so polygons keep their file order."""
     text = re.sub(rb"#[^\n]*", b"", _text_bytes(path))
-    head = re.match(rb"\s*[A-Z0-9]*OFF", text)
+    head = re.match(rb"\s*([A-Za-z0-9]*)off", text, re.I)  # [ST][C][N][4][n]OFF, any case
     if head is None:
         raise InputError(f"cannot read {path.name}: not an OFF file (no OFF header)")
     values, start, count = _token_rows(text[head.end():])
     first, count = start[count > 0], count[count > 0]  # the non-empty lines
+    if head.group(1).endswith(b"n"):  # nOFF: the dimension first, on a line of its own
+        if not len(count) or values[first[0]] != 3:
+            raise InputError(f"cannot read {path.name}: an nOFF file of dimension "
+                             f"{values[first[0]] if len(count) else '(none)'}, not 3")
+        first, count = first[1:], count[1:]
+    width = 4 if b"4" in head.group(1) else 3  # 4OFF: homogeneous coordinates
     if len(count) == 0 or count[0] < 2:
         raise InputError(f"cannot read {path.name}: no vertex and face counts after OFF")
     n_v, n_f = (int(v) for v in values[first[0]:first[0] + 2])
@@ -260,9 +273,11 @@ def _load_off(path: Path):
         raise InputError(f"cannot read {path.name}: {n_v} vertices and {n_f} faces announced, "
                          f"{len(count) - 1} lines follow")
     vs, vc = first[1:1 + n_v], count[1:1 + n_v]
-    if (vc < 3).any():
-        raise InputError(f"cannot read {path.name}: a vertex line has fewer than 3 coordinates")
+    if (vc < width).any():
+        raise InputError(f"cannot read {path.name}: a vertex line has fewer than {width} coordinates")
     points = values[vs[:, None] + np.arange(3)]
+    if width == 4:
+        points = points / values[vs + 3][:, None]
     if n_f == 0:
         return points, None, None
     fs, fc = first[1 + n_v:1 + n_v + n_f], count[1 + n_v:1 + n_v + n_f]
@@ -280,9 +295,11 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
 def _ply_header(data: bytes, name: str):
     """The format, the elements ``[(name, count, [(property, type, list item type or None)])]``
     and where the body begins."""
-    end = data.find(b"end_header")
-    if not data.startswith(b"ply") or end < 0:
+    # a line of its own, not a comment's word, in the first megabyte (not in a binary body)
+    found = re.search(rb"^[ \t]*end_header[ \t]*\r?$", data[: 1 << 20], re.M)
+    if not data.startswith(b"ply") or found is None:
         raise InputError(f"cannot read {name}: not a PLY file (no 'ply' ... 'end_header' header)")
+    end = found.start()
     body = data.index(b"\n", end) + 1 if b"\n" in data[end:] else len(data)
     fmt, elements = None, []
 
@@ -496,6 +513,10 @@ def _gltf_source(path: Path, suffix: str):
         uri = buffer.get("uri")
         if uri and not uri.startswith("data:") and _beside(path, uri) is None:
             raise InputError(f"cannot read {path.name}: its buffer file {uri!r} is missing")
+    scene, scenes = header.get("scene", 0), header.get("scenes", [])
+    if scenes and not (isinstance(scene, int) and 0 <= scene < len(scenes)):
+        raise InputError(f"cannot read {path.name}: its default scene {scene!r} is not one of its {len(scenes)} "
+                         f"scenes")
     draco = _needs_draco(header)
     if draco:
         try:
@@ -503,11 +524,9 @@ def _gltf_source(path: Path, suffix: str):
         except ImportError:
             raise InputError(f"{path.name} is Draco-compressed ({_DRACO}): reading it needs DracoPy "
                              "(pip install DracoPy)") from None
-    unread = _misread(header)
-    if unread:
-        raise InputError(f"cannot read {path.name}: it holds {unread}, which the glTF reader (trimesh) would "
-                         "misread")
-    if not _unskin(header) and not data.startswith(_BOM):  # else rewritten (trimesh refuses a BOM)
+    moved = _unskin(header)
+    rewritten = _as_trimesh_reads(header, lambda: _buffers(header, rest, path))
+    if not (moved or rewritten or data.startswith(_BOM)):  # else rewritten (trimesh refuses a BOM)
         return path, {"resolver": _gltf_resolver(path)}, draco
     text = json.dumps(header).encode()
     if suffix == ".glb":
@@ -582,16 +601,98 @@ def _accessor(header: dict, index) -> dict:
     return accessors[index] if isinstance(index, int) and 0 <= index < len(accessors) else {}
 
 
-def _misread(header: dict) -> str | None:
-    """What of a glTF's meshes trimesh reads wrongly without a word, or None: positions or
-    indices in a sparse accessor (it ignores the substitutions: a wrong shape) or triangle
-    fans (primitive mode 6: dropped)."""
-    for prim in _primitives(header):
-        if prim.get("mode") == 6:
-            return "triangle fans (primitive mode 6)"
-        if any("sparse" in _accessor(header, i) for i in (_position(prim), prim.get("indices"))):
-            return "sparse accessors (accessor.sparse) for its positions or indices"
-    return None
+#: glTF's accessor component types and element widths
+_COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_FAN = 6
+
+
+def _as_trimesh_reads(header: dict, buffers) -> bool:
+    """Rewrite in place what of a glTF's meshes trimesh would misread without a word, so that it
+    reads it right: positions or indices in sparse accessors (it ignores the substitutions: a wrong
+    shape) become plain ones, and triangle fans (primitive mode 6: dropped) triangles, their arrays
+    in a new buffer of a ``data:`` URI. `buffers` gives the file's buffers' bytes (called only if
+    needed). Whether anything changed."""
+    todo = [prim for prim in _primitives(header)
+            if prim.get("mode") == _FAN or any("sparse" in _accessor(header, i) for i in (_position(prim),
+                                                                                          prim.get("indices")))]
+    if not todo:
+        return False
+    data, blob = buffers(), bytearray()
+    header.setdefault("buffers", []).append({})
+    views = header.setdefault("bufferViews", [])
+
+    def plain(array: np.ndarray, like: dict) -> int:  # a new accessor over a new view of `array`
+        blob.extend(b"\0" * (-len(blob) % 4))
+        views.append({"buffer": len(header["buffers"]) - 1, "byteOffset": len(blob), "byteLength": array.nbytes})
+        blob.extend(array.tobytes())
+        accessor = {k: v for k, v in like.items() if k not in ("sparse", "byteOffset", "bufferView")}
+        header["accessors"].append({**accessor, "bufferView": len(views) - 1, "count": len(array)})
+        return len(header["accessors"]) - 1
+
+    dense: dict = {}
+    for prim in todo:
+        for key, index in (("POSITION", _position(prim)), ("indices", prim.get("indices"))):
+            if "sparse" in _accessor(header, index):
+                if index not in dense:
+                    dense[index] = plain(_accessor_array(header, data, index), header["accessors"][index])
+                (prim["attributes"] if key == "POSITION" else prim)[key] = dense[index]
+        if prim.get("mode") == _FAN:
+            if "indices" in prim:
+                fan = _accessor_array(header, data, prim["indices"]).ravel().astype(np.uint32)
+            else:
+                fan = np.arange(_accessor(header, _position(prim)).get("count", 0), dtype=np.uint32)
+            tri = np.column_stack([np.full(max(len(fan) - 2, 0), fan[:1]), fan[1:-1], fan[2:]]).ravel()
+            prim["indices"] = plain(tri, {"componentType": 5125, "type": "SCALAR"})
+            prim["mode"] = 4
+    header["buffers"][-1] = {"byteLength": len(blob),
+                             "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}
+    return True
+
+
+def _buffers(header: dict, rest: bytes, path: Path) -> list:
+    """The bytes of each of a glTF's buffers: a .glb's BIN chunk (the buffer without a URI), ``data:``
+    URIs decoded, the files beside it."""
+    out = []
+    for buffer in header.get("buffers", []):
+        uri = buffer.get("uri")
+        if uri is None:
+            size = struct.unpack_from("<I", rest, 0)[0] if len(rest) >= 8 else 0
+            out.append(rest[8:8 + size])
+        elif uri.startswith("data:"):
+            out.append(base64.b64decode(uri[uri.index(",") + 1:]))
+        else:
+            out.append(_beside(path, uri).read_bytes())
+    return out
+
+
+def _accessor_array(header: dict, buffers: list, index: int) -> np.ndarray:
+    """Accessor `index`'s elements ``(count, width)`` as stored (its sparse substitutions made)."""
+    a = header["accessors"][index]
+    dtype, width = np.dtype(_COMPONENTS[a["componentType"]]), _WIDTHS[a["type"]]
+    out = np.zeros((a["count"], width), dtype)
+    if "bufferView" in a:
+        out[:] = _view_rows(header, buffers, a["bufferView"], a.get("byteOffset", 0), a["count"], dtype, width)
+    if "sparse" in a:
+        s = a["sparse"]
+        which = _view_rows(header, buffers, s["indices"]["bufferView"], s["indices"].get("byteOffset", 0),
+                           s["count"], np.dtype(_COMPONENTS[s["indices"]["componentType"]]), 1).ravel()
+        out[which] = _view_rows(header, buffers, s["values"]["bufferView"], s["values"].get("byteOffset", 0),
+                                s["count"], dtype, width)
+    return out
+
+
+def _view_rows(header: dict, buffers: list, view: int, offset: int, count: int, dtype, width: int) -> np.ndarray:
+    """`count` elements of `width` `dtype` values from bufferView `view`, `offset` bytes in."""
+    bv = header["bufferViews"][view]
+    row = width * dtype.itemsize
+    stride = bv.get("byteStride") or row
+    data = buffers[bv["buffer"]]
+    start = bv.get("byteOffset", 0) + offset
+    if count and (start + (count - 1) * stride + row > min(len(data), bv.get("byteOffset", 0) + bv["byteLength"])):
+        raise ValueError(f"an accessor of bufferView {view} runs past its end")
+    raw = np.frombuffer(data, np.uint8, count=(count - 1) * stride + row if count else 0, offset=start)
+    return np.lib.stride_tricks.as_strided(raw, (count, row), (stride, 1)).copy().view(dtype).reshape(count, width)
 
 
 def _unskin(header: dict) -> bool:
