@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 import trimesh
 from scipy.spatial import cKDTree
 
@@ -10,6 +11,7 @@ from modalparts.evaluation.metrics import rand_distance
 from modalparts.segmentation.creases import (
     cloud_normals,
     crease_normals,
+    dense_normals,
     edge_capacities,
     snap_to_creases,
     taubin_smooth,
@@ -119,6 +121,36 @@ def test_cloud_normals_point_outwards():
     assert (np.einsum("ij,ij->i", n, pts / np.linalg.norm(pts, axis=1, keepdims=True)) > 0.9).all()
 
 
+def _fold(spacing, rng):
+    """Samples of a concave fold: the floor z = 0 (x > 0) and the wall x = 0 (z > 0), 2 x 2 each,
+    jittered; with the true normals (+z on the floor, +x on the wall)."""
+    g = np.arange(spacing / 2, 2.0, spacing)
+    u, v = (a.ravel() for a in np.meshgrid(g, np.arange(-1.0, 1.0, spacing)))
+    floor = np.column_stack([u, v, np.zeros_like(u)])
+    wall = np.column_stack([np.zeros_like(u), v, u])
+    p = np.concatenate([floor, wall]) + rng.normal(0.0, 0.05 * spacing, (2 * len(u), 3))
+    truth = np.repeat([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]], len(u), axis=0)
+    return p, truth
+
+
+def test_dense_normals_keep_a_crease_sharp():
+    rng = np.random.default_rng(0)
+    coarse_p, truth = _fold(0.1, rng)
+    dense_p, _ = _fold(0.05, rng)  # four samples per analysis point
+    e = _knn_edges(coarse_p, k=6)  # about a mesh's 1-ring, as the pipeline's cut graph of a cloud
+    coarse = cloud_normals(coarse_p, e)
+    coarse *= np.sign(np.einsum("ij,ij->i", coarse, truth))[:, None]  # the fold is open: orient by the truth
+    cell = cKDTree(coarse_p).query(dense_p)[1]
+    dense = dense_normals(dense_p, cell, coarse)
+    err = lambda n: np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, truth), -1, 1)))  # noqa: E731
+    near = np.maximum(coarse_p[:, 0], coarse_p[:, 2]) < 0.2  # within two spacings of the crease
+    # measured: within two spacings of the crease 12.5 degrees off (coarse) against 9.8 (dense), on
+    # the flat 2.1 against 0.9 (the jitter, which a shape's mean bend then holds less of)
+    assert err(dense)[near].mean() < 0.85 * err(coarse)[near].mean()
+    assert err(dense)[~near].mean() < 0.6 * err(coarse)[~near].mean()
+    assert np.array_equal(dense_normals(coarse_p[:5], np.arange(5), coarse[:5]), coarse[:5])  # too few samples
+
+
 def test_a_cloud_boundary_moves_onto_the_neck_too():
     p, _ = _tube(neck=0.5)
     e = _knn_edges(p)
@@ -169,3 +201,28 @@ def test_with_the_thickness_a_cut_goes_to_where_a_stick_leaves_the_ball():
     thick = _boundary_x(p, f, snap_to_creases(p, labels, e, n, thickness=local_thickness(p, n, e)))
     assert abs(np.median(thick) - 1.0) < 0.15  # measured 1.09
     assert np.median(plain) > 2.0  # by length alone the cut runs out along the stick, to thinner rings: 2.53
+
+
+def test_a_subsampled_cloud_takes_its_crease_normals_from_its_samples():
+    import modalparts.pipeline as pl
+    from modalparts.analysis.neighborhood import neighborhood
+    from modalparts.shape import prepare
+
+    samples, _ = trimesh.sample.sample_surface_even(trimesh.creation.box(), 12000, seed=0)  # a unit cube, scanned
+    samples = samples + 0.002 * np.random.default_rng(0).standard_normal(samples.shape)
+    shape = Shape(np.asarray(samples, np.float64))
+    prep = prepare(shape, max_points=1500)
+    assert prep.subsampled
+    P, W = prep.points, neighborhood(prep.points, None)
+    side = np.argmax(np.abs(P), axis=1)
+    truth = np.zeros_like(P)
+    truth[np.arange(len(P)), side] = np.sign(P[np.arange(len(P)), side])  # the normal of the nearest face
+    g = sp.triu(sp.coo_matrix(W), k=1).tocoo()
+    own = crease_normals(P, np.column_stack([g.row, g.col]), iterations=0)
+    dense = pl._stage_cut(shape, prep, W)["normals"]
+    err = lambda n: np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, truth), -1, 1)))  # noqa: E731
+    near = 0.5 - np.sort(np.abs(P), axis=1)[:, 1] < 0.06  # within about a spacing of an edge
+    # measured: near the edges 36 degrees off on average from the analysis points alone, 26 from the
+    # samples (a point on an edge has no one true normal); on the faces 3.4 and 1.5
+    assert err(dense)[near].mean() < 0.8 * err(own)[near].mean()
+    assert err(dense)[~near].mean() < 0.6 * err(own)[~near].mean()

@@ -31,7 +31,7 @@ from .rigging.skeleton import Skeleton, skeleton
 from .rigging.weights import association_weights, neck_blend
 from .segmentation.boundary import Supports, kernels_and_supports, optimize_boundaries
 from .segmentation.clustering import Clustering, best_points, cluster, lloyd, merge_slivers, merge_small_parts
-from .segmentation.creases import crease_normals, edge_capacities, snap_to_creases
+from .segmentation.creases import crease_normals, dense_normals, edge_capacities, snap_to_creases
 from .segmentation.hierarchy import hierarchical_refinement, refine_part, relabel_leaves, settle_count
 from .segmentation.local_modes import part_forms, update_forms
 from .segmentation.merge import OVERSEGMENT, OVERSEGMENTS, as_merges, boundary_measures, medoid, merge_parts, merge_tree
@@ -44,6 +44,8 @@ log = logging.getLogger(__name__)
 
 #: how the part count is found (:func:`decompose`'s `count`)
 COUNTS = ("support", "knee")
+#: input samples per analysis point, at most, that a subsampled cloud's crease normals are estimated on
+DENSE_SAMPLES = 4
 
 
 def face_labels_from_vertices(faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -87,9 +89,12 @@ def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsamp
     `faces`) with the normals of its smoothed surface
     (:func:`modalparts.segmentation.creases.crease_normals`; a subsample's faces turned to
     agree with the input's vertex normals averaged over each analysis point's
-    input vertices, `vertex_map`). A cloud cuts along its neighbourhood graph
-    `W` with unsmoothed normals (smoothing flattens a thin part whose radius
-    graph spans it from side to side). The thickness is
+    input vertices, `vertex_map`). A cloud cuts along its neighbourhood graph `W`
+    with unsmoothed normals (smoothing flattens a thin part whose radius graph spans it
+    from side to side), those of a subsample estimated on up to
+    :data:`DENSE_SAMPLES` input samples per analysis point
+    (:func:`modalparts.segmentation.creases.dense_normals`): so that its creases read as a
+    mesh's (docs/DESIGN.md, "A cloud's creases read as a mesh's"). The thickness is
     :func:`modalparts.segmentation.thickness.local_thickness` with those normals (for a
     cloud, whose normals' orientation is estimated, without trusting it)."""
     n = len(points)
@@ -104,6 +109,10 @@ def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsamp
     g = sp.triu(sp.coo_matrix(W), k=1).tocoo()
     edges = np.unique(np.column_stack([g.row, g.col]).astype(np.int64), axis=0)
     normals = crease_normals(points, edges, iterations=0)
+    if subsampled and len(input_points) > n:
+        m = min(len(input_points), DENSE_SAMPLES * n)  # a fixed draw: the same input, the same normals
+        take = np.sort(np.random.default_rng(0).choice(len(input_points), m, replace=False))
+        normals = dense_normals(np.asarray(input_points)[take], vertex_map[take], normals)
     return {"edges": edges, "normals": normals, "thickness": local_thickness(points, normals, edges, oriented=False)}
 
 

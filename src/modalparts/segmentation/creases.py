@@ -19,11 +19,12 @@ import logging
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
 
 from ..shape import vertex_normals
 from .clustering import label_pairs
 
-__all__ = ["cloud_normals", "crease_normals", "edge_capacities", "snap_to_creases", "taubin_smooth"]
+__all__ = ["cloud_normals", "crease_normals", "dense_normals", "edge_capacities", "snap_to_creases", "taubin_smooth"]
 
 log = logging.getLogger(__name__)
 
@@ -117,6 +118,29 @@ def cloud_normals(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
     nrm = np.where(parity[:, None] == 1, -nrm, nrm)
     sign = np.bincount(comp, weights=np.einsum("ij,ij->i", points - points.mean(axis=0), nrm))
     return nrm * np.where(sign[comp] < 0, -1.0, 1.0)[:, None]
+
+
+def dense_normals(samples: np.ndarray, cell: np.ndarray, coarse: np.ndarray, *, k: int = 10) -> np.ndarray:
+    """Unit normals ``(n, 3)`` of a cloud's analysis points from its denser input `samples`
+    ``(m, 3)``: each sample's direction of least variance among its `k` nearest samples
+    (PCA), turned to agree with the `coarse` normal ``(n, 3)`` of its analysis point `cell`
+    ``(m,)``, then averaged over each analysis point's samples (where it has none, or they
+    cancel, the coarse normal stays).
+
+    PCA on the analysis points' own neighbourhood spans a crease and blurs it; on samples
+    a few times denser it stays sharp, as a mesh's face normals do (docs/DESIGN.md, "A
+    cloud's creases read as a mesh's")."""
+    samples = np.asarray(samples, np.float64)
+    n = len(coarse)
+    if len(samples) <= k:
+        return coarse
+    _, nn = cKDTree(samples).query(samples, k=k)
+    d = samples[nn] - samples[nn].mean(axis=1, keepdims=True)
+    nrm = np.linalg.eigh(np.einsum("mki,mkj->mij", d, d))[1][:, :, 0]
+    nrm = np.where((np.einsum("ij,ij->i", nrm, coarse[cell]) < 0)[:, None], -nrm, nrm)
+    total = np.stack([np.bincount(cell, weights=nrm[:, c], minlength=n) for c in range(3)], axis=1)
+    size = np.linalg.norm(total, axis=1, keepdims=True)
+    return np.where(size > 1e-9, total / np.maximum(size, 1e-300), coarse)
 
 
 def taubin_smooth(points: np.ndarray, edges: np.ndarray, iterations: int, *, lamb: float = 0.5,
