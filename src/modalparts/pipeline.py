@@ -109,7 +109,7 @@ def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsamp
     g = sp.triu(sp.coo_matrix(W), k=1).tocoo()
     edges = np.unique(np.column_stack([g.row, g.col]).astype(np.int64), axis=0)
     normals = crease_normals(points, edges, iterations=0)
-    if subsampled and len(input_points) > n:
+    if subsampled:  # fewer analysis points than samples
         m = min(len(input_points), DENSE_SAMPLES * n)  # a fixed draw: the same input, the same normals
         take = np.sort(np.random.default_rng(0).choice(len(input_points), m, replace=False))
         normals = dense_normals(np.asarray(input_points)[take], vertex_map[take], normals)
