@@ -125,3 +125,24 @@ def test_boundary_vertices_of_open_and_closed_meshes():
     holed = sphere.faces[1:]  # one face removed: its three vertices are the hole's rim
     np.testing.assert_array_equal(np.flatnonzero(boundary_vertices(holed, len(sphere.vertices))),
                                   np.sort(sphere.faces[0]))
+
+
+@pytest.mark.parametrize("sample", [20000, 50])
+def test_stray_points_are_those_of_the_definition(monkeypatch, sample):
+    """The grid shortcut and the strided median flag the points whose 8th neighbour is 10 times
+    farther than the median point's, as a query of every point does (a dense patch, 30 outliers)."""
+    from scipy.spatial import cKDTree
+
+    import modalparts.shape as shape_module
+
+    rng = np.random.default_rng(3)
+    patch = np.c_[rng.random((6000, 2)), 0.01 * rng.random(6000)]
+    far = rng.normal(size=(30, 3)) * 3 + 2
+    near = patch[:5] + [0, 0, 0.05]  # loose but not stray: within 10 median spacings
+    points = np.vstack([patch, far, near])
+    monkeypatch.setattr(shape_module, "STRAY_SAMPLE", sample)
+    notes = []
+    got = shape_module._stray_points(points, 0.01, notes)
+    d8 = cKDTree(points).query(points, k=9)[0][:, -1]
+    assert np.array_equal(got, d8 > 10 * np.median(d8))
+    assert got[6000:6030].all() and not got[6030:].any() and "30 stray points" in notes[0]

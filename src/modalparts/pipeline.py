@@ -129,13 +129,14 @@ def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarr
         from scipy.spatial import cKDTree
 
         d, nn = cKDTree(analysis_points).query(input_points, k=4, workers=-1)
-        own = weights[vertex_map]
         w = 1.0 / np.maximum(d, 1e-12 * (np.ptp(input_points, axis=0).max() or 1.0))
-        dom = np.argmax(weights[nn], axis=2)
-        w = w * (np.take_along_axis(own, dom, axis=1) > 0)
+        dom = np.argmax(weights, axis=1)[nn]
+        w = w * (weights[vertex_map[:, None], dom] > 0)
         w[:, 0] += (w.sum(axis=1) == 0)
-        out = np.einsum("nk,nkj->nj", w, weights[nn]) / w.sum(axis=1, keepdims=True)
-    out = out.astype(np.float32)
+        w = (w / w.sum(axis=1, keepdims=True)).astype(np.float32)
+        blend = sp.csr_matrix((w.ravel(), nn.ravel(), np.arange(0, nn.size + 1, 4)), shape=(len(w), len(weights)))
+        out = blend @ weights.astype(np.float32)  # sparse: no (N, 4, J) array of a large cloud
+    out = out.astype(np.float32, copy=False)
     return out / out.sum(axis=1, keepdims=True)
 
 

@@ -36,6 +36,7 @@ __all__ = [
 ]
 
 MIN_POINTS = 10
+STRAY_SAMPLE = 20000  # points whose 8th-neighbour distances give the stray test's median
 # the range of coordinates computed with: the fourth powers in squared triangle areas overflow from 1e77
 # and vanish below a size of 1e-77 (a shape of 1e-85 had "every face has zero area")
 MAX_COORDINATE, MIN_SIZE = 1e50, 1e-50
@@ -421,9 +422,20 @@ def _stray_points(points: np.ndarray, min_component: float, notes: list) -> np.n
     """``(M,) bool``: a cloud's stray points (a scan's outliers), whose 8th neighbour is 10 times
     farther than the median point's; none when more than `min_component` of the points (and 10)
     look stray. Each would join its nearest points by long stiff edges the modes bend (DESIGN:
-    stray points)."""
-    d8 = cKDTree(points).query(points, k=min(9, len(points)), workers=-1)[0][:, -1]
-    stray = d8 > 10.0 * np.median(d8)
+    stray points). The median is taken over an even stride of at most ``STRAY_SAMPLE`` points, and
+    only points in grid cells (of diagonal the threshold) holding fewer than 9 are queried: the rest
+    have 8 neighbours within it."""
+    k = min(9, len(points))
+    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+    step = max(1, len(points) // STRAY_SAMPLE)
+    limit = 10.0 * np.median(tree.query(points[::step], k=k, workers=-1)[0][:, -1])
+    ask = np.arange(len(points))
+    cells = np.floor((points - points.min(axis=0)) * (np.sqrt(3) / limit)) if limit > 0 else None
+    if cells is not None and np.all(cells.max(axis=0) < 2.0**20):  # else a key could overflow: ask all
+        _, of_cell, count = np.unique(_cell_keys(cells.astype(np.int64)), return_inverse=True, return_counts=True)
+        ask = ask[count[of_cell] < k]
+    stray = np.zeros(len(points), bool)
+    stray[ask] = tree.query(points[ask], k=k, workers=-1)[0][:, -1] > limit
     if stray.sum() > max(min_component * len(points), MIN_POINTS):
         notes.append(f"{int(stray.sum())} points far from the others, too many to be stray: all analysed")
         stray[:] = False
@@ -556,6 +568,12 @@ def canonical_frame(points: np.ndarray) -> np.ndarray:
     return Q * np.where(skew < 0, -1.0, 1.0)
 
 
+def _cell_keys(cells: np.ndarray) -> np.ndarray:
+    """One int64 key per row of non-negative integer voxel coordinates ``(n, 3)``, in (x, y, z) order."""
+    n = cells.max(axis=0) + 1
+    return (cells[:, 0] * n[1] + cells[:, 1]) * n[2] + cells[:, 2]
+
+
 def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
     """Indices of about `target` well-spread points: one per cell of a voxel
     grid in the points' principal frame (the point nearest its cell's centre),
@@ -568,18 +586,18 @@ def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
 
     def cells_of(h):
         cells = np.floor((points - lo_pt) / h).astype(np.int64)
-        n = cells.max(axis=0) + 1  # one key per cell, in the order of (x, y, z)
-        return cells, (cells[:, 0] * n[1] + cells[:, 1]) * n[2] + cells[:, 2]
+        return cells, _cell_keys(cells)
 
     def pick(h):
         cells, key = cells_of(h)
         centre = (cells + 0.5) * h + lo_pt
         d = np.einsum("ij,ij->i", points - centre, points - centre)
-        order = np.lexsort((d, key))
-        k = key[order]
-        first = np.ones(len(order), bool)
-        first[1:] = k[1:] != k[:-1]
-        return np.sort(order[first])
+        order = np.argsort(key, kind="stable")  # per cell, the nearest point; of ties the first
+        k, d = key[order], d[order]
+        start = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+        nearest = np.flatnonzero(d == np.repeat(np.minimum.reduceat(d, start), np.diff(np.r_[start, len(k)])))
+        cell = np.searchsorted(start, nearest, side="right") - 1
+        return np.sort(order[nearest[np.r_[True, cell[1:] != cell[:-1]]]])
 
     chosen = None  # the bisection counts occupied cells; only the chosen size picks the points
     for _ in range(40):
@@ -597,7 +615,7 @@ def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
 
 def _voxel_subsample(points: np.ndarray, target: int):
     idx = spread_sample(points, target)
-    _, cell = cKDTree(points[idx]).query(points)
+    _, cell = cKDTree(points[idx]).query(points, workers=-1)
     return points[idx], cell.astype(np.int64)
 
 
