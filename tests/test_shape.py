@@ -146,3 +146,23 @@ def test_stray_points_are_those_of_the_definition(monkeypatch, sample):
     d8 = cKDTree(points).query(points, k=9)[0][:, -1]
     assert np.array_equal(got, d8 > 10 * np.median(d8))
     assert got[6000:6030].all() and not got[6030:].any() and "30 stray points" in notes[0]
+
+
+@pytest.mark.parametrize("dust", [False, True])
+def test_prepare_after_pieces_is_prepare_alone(tube, dust):
+    """:func:`pieces` and :func:`prepare` share one cleanup of a shape: prepare reads the same
+    after pieces as alone (duplicates, a degenerate face, with and without a piece too small to
+    analyse, which decides whether the subsample reuses the edges), and lets the shared cleanup go."""
+    import modalparts.shape as shape_module
+    from modalparts.shape import pieces
+
+    p, f = tube
+    points = np.vstack([p, p[:1]] + ([p[:3] * 0.01 + 5.0] if dust else []))
+    faces = np.vstack([f, [[0, len(p), 1]], [[0, 1, 1]]] + ([len(p) + 1 + np.array([[0, 1, 2]])] if dust else []))
+    shapes = [Shape(points, faces) for _ in range(2)]
+    assert len(pieces(shapes[0])) == 1
+    first, alone = prepare(shapes[0], max_points=200), prepare(shapes[1], max_points=200)
+    for a, b in [(first.points, alone.points), (first.faces, alone.faces), (first.vertex_map, alone.vertex_map)]:
+        assert np.array_equal(a, b)
+    assert first.notes == alone.notes and any("degenerate" in n for n in first.notes)
+    assert not any(s in shape_module._CLEANED for s in shapes)

@@ -9,6 +9,7 @@ every output stays indexed like the input.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -318,17 +319,17 @@ def pieces(shape: Shape, *, min_component: float = 0.01) -> list[np.ndarray]:
     every = [np.arange(len(shape.points))]
     if shape.faces is None:
         return every
-    upoints, merged = _merge_duplicates(shape)
-    faces, _ = _clean_faces(upoints, merged[shape.faces], shape.diagonal)
-    if len(faces) == 0:
+    upoints, merged, faces, _, edges, _ = _cleaned(shape)
+    if faces is None or len(faces) == 0:
         return every
-    n_comp, comp = _components(len(upoints), mesh_edges(faces))
+    n_comp, comp = _components(len(upoints), edges)
     used = np.zeros(len(upoints), bool)
     used[faces.ravel()] = True
     sizes = np.bincount(comp[used], minlength=n_comp)
     big = np.flatnonzero(sizes >= max(min_component * used.sum(), MIN_POINTS))
     if len(big) < 2:
         return every
+    _CLEANED.pop(shape, None)  # each piece is a shape of its own
     tri = upoints[faces]
     area = np.bincount(comp[faces[:, 0]], np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
                                                           axis=1), minlength=n_comp)
@@ -363,13 +364,13 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
     """
     max_points = check_int(max_points, "max_points", 100)
     notes = []
-    upoints, merged_of_input, faces = _clean(shape, notes)
+    upoints, merged_of_input, faces, edges = _clean(shape, notes)
     keep = np.ones(len(upoints), bool)
     rim, n_pieces = None, None
     if faces is None and len(upoints) > 2 * MIN_POINTS:
         keep &= ~_stray_points(upoints, min_component, notes)
     if faces is not None:
-        keep, rim, n_pieces = _whole_pieces(upoints, faces, keep, min_component, notes)
+        keep, rim, n_pieces = _whole_pieces(upoints, faces, keep, min_component, notes, edges)
     _check_usable(upoints[keep], n_pieces)
 
     kept_idx = np.flatnonzero(keep)
@@ -384,15 +385,17 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
     boundary = rim[kept_idx] if faces is not None else None
     subsampled = len(apoints) > max_points
     if subsampled:
-        apoints, afaces, cell, boundary = _subsample(apoints, afaces, boundary, max_points)
+        apoints, afaces, cell, boundary = _subsample(apoints, afaces, boundary, max_points,
+                                                     edges=edges[0] if faces is not None and keep.all() else None)
         notes.append(f"analysed on a subsample of {len(apoints)} of {len(kept_idx)} points")
         new_of_merged[kept_idx] = cell
     vertex_map = _to_nearest(new_of_merged, upoints, apoints)[merged_of_input]
+    _CLEANED.pop(shape, None)  # the last that needs it
     return Prepared(apoints, afaces, vertex_map, subsampled, notes, boundary)
 
 
 def _clean(shape: Shape, notes: list):
-    """Merge duplicate vertices and drop degenerate faces, saying so in `notes`.
+    """Merge duplicate vertices and drop degenerate faces (:func:`_cleaned`), saying so in `notes`.
 
     Returns
     -------
@@ -402,20 +405,43 @@ def _clean(shape: Shape, notes: list):
         Each input vertex's index among them.
     faces : (F', 3) int64 or None
         The faces with area over the distinct points; None for a point cloud.
+    edges : ((E, 2) int64, (E,) int64) or None
+        Their edges and how many faces hold each (:func:`mesh_edges`).
     """
-    upoints, merged_of_input = _merge_duplicates(shape)
+    upoints, merged_of_input, faces, n_bad, edges, counts = _cleaned(shape)
     if len(upoints) < len(shape.points):
         notes.append(f"merged {len(shape.points) - len(upoints)} duplicate vertices")
     if len(upoints) < MIN_POINTS:
         raise InputError(f"too few distinct points: {len(upoints)}, at least {MIN_POINTS} are needed")
-    faces = None
-    if shape.faces is not None:
-        faces, n_bad = _clean_faces(upoints, merged_of_input[shape.faces], shape.diagonal)
-        if n_bad:
-            notes.append(f"dropped {n_bad} degenerate faces")
-        if len(faces) == 0:
-            raise InputError("degenerate geometry: every face has zero area")
-    return upoints, merged_of_input, faces
+    if n_bad:
+        notes.append(f"dropped {n_bad} degenerate faces")
+    if faces is not None and len(faces) == 0:
+        raise InputError("degenerate geometry: every face has zero area")
+    return upoints, merged_of_input, faces, None if faces is None else (edges, counts)
+
+
+#: the cleanup of the shapes in use, once each (:func:`pieces` and :func:`prepare` both need it;
+#: :func:`prepare` lets it go)
+_CLEANED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _cleaned(shape: Shape):
+    """``(points, merged_of_input, faces, n_bad, edges, edge_counts)`` of `shape`: duplicates merged
+    (:func:`_merge_duplicates`), degenerate faces dropped (`n_bad` of them; `faces` None for a cloud,
+    and for fewer than ``MIN_POINTS`` points) and the mesh's edges; computed once per shape and read-only."""
+    hit = _CLEANED.get(shape)
+    if hit is None:
+        upoints, merged = _merge_duplicates(shape)
+        faces, n_bad, edges, counts = None, 0, None, None
+        if shape.faces is not None and len(upoints) >= MIN_POINTS:
+            faces, n_bad = _clean_faces(upoints, merged[shape.faces], shape.diagonal)
+            edges, counts = mesh_edges(faces, return_counts=True)
+        hit = (upoints, merged, faces, n_bad, edges, counts)
+        for a in hit:
+            if isinstance(a, np.ndarray):
+                a.flags.writeable = False
+        _CLEANED[shape] = hit
+    return hit
 
 
 def _stray_points(points: np.ndarray, min_component: float, notes: list) -> np.ndarray:
@@ -444,7 +470,8 @@ def _stray_points(points: np.ndarray, min_component: float, notes: list) -> np.n
     return stray
 
 
-def _whole_pieces(points: np.ndarray, faces: np.ndarray, keep: np.ndarray, min_component: float, notes: list):
+def _whole_pieces(points: np.ndarray, faces: np.ndarray, keep: np.ndarray, min_component: float, notes: list,
+                  edges=None):
     """The vertices of a mesh to analyse: in a face and in a piece of at least
     `min_component` of them (the largest piece when none is).
 
@@ -454,6 +481,8 @@ def _whole_pieces(points: np.ndarray, faces: np.ndarray, keep: np.ndarray, min_c
     faces : (F, 3) int64
     keep : (M,) bool
         The vertices still candidates.
+    edges : ((E, 2), (E,)) or None
+        :func:`mesh_edges` of `faces` with their counts, if known.
 
     Returns
     -------
@@ -468,7 +497,7 @@ def _whole_pieces(points: np.ndarray, faces: np.ndarray, keep: np.ndarray, min_c
     if (~used).sum():
         notes.append(f"{int((~used).sum())} vertices in no face: labelled by nearest point")
     keep = keep & used
-    edges, count = mesh_edges(faces, return_counts=True)
+    edges, count = mesh_edges(faces, return_counts=True) if edges is None else edges
     rim = _on_edges(edges[count == 1], len(points))
     n_comp, comp = _components(len(points), edges)
     if n_comp < 2:
@@ -497,7 +526,8 @@ def _check_usable(kept: np.ndarray, n_pieces: int | None) -> None:
         raise InputError("degenerate geometry: the points lie on a line")
 
 
-def _subsample(points: np.ndarray, faces: np.ndarray | None, boundary: np.ndarray | None, target: int):
+def _subsample(points: np.ndarray, faces: np.ndarray | None, boundary: np.ndarray | None, target: int, *,
+               edges: np.ndarray | None = None):
     """About `target` analysis points: geodesic Voronoi cells of a mesh, a voxel sample of a cloud.
 
     Parameters
@@ -507,6 +537,8 @@ def _subsample(points: np.ndarray, faces: np.ndarray | None, boundary: np.ndarra
     boundary : (n,) bool or None
         Points on an open boundary.
     target : int
+    edges : (E, 2) int64 or None
+        :func:`mesh_edges` of `faces`, if known.
 
     Returns
     -------
@@ -520,7 +552,7 @@ def _subsample(points: np.ndarray, faces: np.ndarray | None, boundary: np.ndarra
         triangles have a few spurious rim edges).
     """
     if faces is not None:
-        points, faces, cell = _voronoi_subsample(points, faces, target)
+        points, faces, cell = _voronoi_subsample(points, faces, target, edges)
     else:
         points, cell = _voxel_subsample(points, target)
     if boundary is not None:
@@ -619,11 +651,12 @@ def _voxel_subsample(points: np.ndarray, target: int):
     return points[idx], cell.astype(np.int64)
 
 
-def _voronoi_subsample(points: np.ndarray, faces: np.ndarray, target: int):
+def _voronoi_subsample(points: np.ndarray, faces: np.ndarray, target: int, edges: np.ndarray | None = None):
     """Subsample a mesh: voxel-grid seeds, geodesic Voronoi cells by
-    multi-source Dijkstra along the edges, dual triangles where three cells meet."""
+    multi-source Dijkstra along the edges (`edges`: :func:`mesh_edges` of `faces`, if known),
+    dual triangles where three cells meet."""
     seeds = spread_sample(points, target)
-    edges = mesh_edges(faces)
+    edges = mesh_edges(faces) if edges is None else edges
     length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
     n = len(points)
     g = sp.coo_matrix((length, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
