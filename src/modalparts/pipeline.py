@@ -133,9 +133,8 @@ def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarr
         dom = np.argmax(weights, axis=1)[nn]
         w = w * (weights[vertex_map[:, None], dom] > 0)
         w[:, 0] += (w.sum(axis=1) == 0)
-        w = (w / w.sum(axis=1, keepdims=True)).astype(np.float32)
         blend = sp.csr_matrix((w.ravel(), nn.ravel(), np.arange(0, nn.size + 1, 4)), shape=(len(w), len(weights)))
-        out = blend @ weights.astype(np.float32)  # sparse: no (N, 4, J) array of a large cloud
+        out = (blend @ weights) / w.sum(axis=1, keepdims=True)  # sparse: no (N, 4, J) array of a large cloud
     out = out.astype(np.float32, copy=False)
     return out / out.sum(axis=1, keepdims=True)
 
