@@ -83,3 +83,22 @@ def test_a_sliver_at_a_neck_goes_and_a_short_tip_stays():
         assert len(np.unique(out[labels == 1])) == 1 and out[labels == 1][0] in (out[labels == 0][0],
                                                                                  out[labels == 2][0])
         assert len({out[labels == 0][0], out[labels == 2][0], out[labels == 3][0]}) == 3
+
+
+def test_best_points_are_each_parts_least_error_point():
+    # per part present (in id order) the point of least error: of equal errors the first,
+    # NaN after every number (a part of NaN only: its first point), label -1 ignored
+    from modalparts.segmentation.clustering import best_points
+
+    labels = np.array([2, 0, 2, 0, 3, -1, 0, 3, 5, 2, 5])
+    errors = np.array([1.0, 3.0, 0.5, 1.0, np.nan, -9.0, 1.0, np.nan, np.inf, 0.5, np.inf])
+    assert best_points(labels, errors).tolist() == [3, 2, 4, 8]
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # against the definition: a sort by (part, error, index)
+        lab = rng.integers(-1, 6, 40)
+        err = rng.integers(0, 3, 40).astype(float)
+        err[rng.random(40) < 0.2] = np.nan
+        order = np.lexsort((np.arange(40), err, lab))
+        first = np.r_[True, lab[order][1:] != lab[order][:-1]] & (lab[order] >= 0)
+        assert best_points(lab, err).tolist() == order[first].tolist()
+    assert best_points(np.full(3, -1), np.zeros(3)).tolist() == []

@@ -88,11 +88,24 @@ def part_medians(labels: np.ndarray, values: np.ndarray, n_parts: int) -> np.nda
 
 def best_points(labels: np.ndarray, errors: np.ndarray) -> np.ndarray:
     """Per part present in `labels` (-1 ignored), in the order of the part ids, the point of least
-    `errors`: the point its part fits best."""
-    order = np.lexsort((errors, labels))
-    first = np.ones(len(order), bool)
-    first[1:] = labels[order][1:] != labels[order][:-1]
-    return order[first & (labels[order] >= 0)]
+    `errors`: the point its part fits best (of equal errors the first; NaN counts last)."""
+    idx = np.flatnonzero(labels >= 0)
+    if not len(idx):
+        return idx
+    lab, err = labels[idx], errors[idx]
+    J = int(lab.max()) + 1
+    least = np.full(J, np.inf)
+    np.fmin.at(least, lab, err)  # a per-part minimum without sorting: Lloyd calls this every step
+    first = np.full(J, len(idx))
+    hit = np.flatnonzero(err <= least[lab])
+    np.minimum.at(first, lab[hit], hit)
+    present = np.bincount(lab, minlength=J) > 0
+    none = present & (first == len(idx))
+    if none.any():  # a part of NaN errors only: its first point
+        start = np.full(J, len(idx))
+        np.minimum.at(start, lab, np.arange(len(idx)))
+        first[none] = start[none]
+    return idx[first[present]]
 
 
 def _peak(errors: np.ndarray, labels: np.ndarray, counted: np.ndarray, quantile: float):
@@ -186,7 +199,8 @@ def _give_away(labels: np.ndarray, graph: sp.csr_matrix, select) -> np.ndarray:
     return lab
 
 
-def connected_assign(costs: np.ndarray, seeds: np.ndarray, graph: sp.csr_matrix, *, allowed=None) -> np.ndarray:
+def connected_assign(costs: np.ndarray, seeds: np.ndarray, graph: sp.csr_matrix, *, allowed=None,
+                     edges=None) -> np.ndarray:
     """Assign each point to its cheapest part while keeping parts connected.
 
     Every point first takes ``argmin_j costs[i, j]``; a part keeps only the
@@ -199,6 +213,7 @@ def connected_assign(costs: np.ndarray, seeds: np.ndarray, graph: sp.csr_matrix,
     seeds : (J,) int64   one point of each part; it always stays in its part
     graph : (N, N) sparse   neighbourhood graph
     allowed : (N,) bool or None   points to assign (others get -1)
+    edges : ``(rows, cols)`` or None   `graph`'s entries row by row, if known (:func:`_edge_list`)
 
     Returns
     -------
@@ -209,8 +224,10 @@ def connected_assign(costs: np.ndarray, seeds: np.ndarray, graph: sp.csr_matrix,
     if allowed is not None:
         lab[~allowed] = -1
     lab[seeds] = np.arange(J)
-    rows, cols = _edge_list(graph)  # row by row, so the edges kept below are a CSR matrix as they are
-    same = (lab[rows] == lab[cols]) & (lab[rows] >= 0)
+    # row by row, so the edges kept below are a CSR matrix as they are
+    rows, cols = _edge_list(graph) if edges is None else edges
+    head = lab[rows]
+    same = (head == lab[cols]) & (head >= 0)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[same], minlength=n))])
     g = sp.csr_matrix((np.ones(int(indptr[-1])), cols[same], indptr), shape=(n, n))
     _, comp = csgraph.connected_components(g, directed=False)
@@ -276,10 +293,11 @@ def lloyd(
     against its own part.
     """
     J = len(seeds)
+    edges = _edge_list(graph)
     for _ in range(iterations):
         X = fit_parts(data, labels, J, mask=allowed)
         L = local_errors(data, X)
-        new = connected_assign(L, seeds, graph, allowed=allowed)
+        new = connected_assign(L, seeds, graph, allowed=allowed, edges=edges)
         # a seed moves to the point of its part that the part fits best
         Lown = np.where(new >= 0, L[np.arange(len(new)), np.maximum(new, 0)], np.inf)
         cand = best_points(new, Lown)
