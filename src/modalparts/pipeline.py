@@ -299,13 +299,13 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     seed = rng if isinstance(rng, (int, np.integer)) else None
     rng = np.random.default_rng(rng)
     timings = {}
-    prep, W, ops, H = _hessian_stage(shape, options, timings)
-    log.info("modes: computing %d eigenmodes ...", n_modes)
-    # the clustering's modes first, the others beside it (docs/DESIGN.md, "The modes in two solves")
-    low, rest = lowest_first(H, n_modes, cluster_modes, points=prep.points, rng=rng, backend=backend)
-    # one BLAS thread after the eigensolve (docs/DESIGN.md, "One BLAS thread after the eigensolve")
+    # one BLAS thread throughout: the second core runs a forked stage (docs/DESIGN.md, "One BLAS thread")
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
+        prep, W, ops, H = _hessian_stage(shape, options, timings)
+        log.info("modes: computing %d eigenmodes ...", n_modes)
+        # the clustering's modes first, the others beside it (docs/DESIGN.md, "The modes in two solves")
+        low, rest = lowest_first(H, n_modes, cluster_modes, points=prep.points, rng=rng, backend=backend)
         return _after_modes(shape, prep, W, ops, low, rest, {**options, "max_parts": max_parts, "count": count},
                             timings, t_start, seed=seed)
     finally:

@@ -16,12 +16,12 @@ largest.
 The factorization of ``H - sigma I`` (sigma < 0 makes it positive definite)
 is CHOLMOD's when scikit-sparse is installed (the ``cholmod`` extra) and
 SuperLU's with the minimum-degree ordering on ``A^T + A`` otherwise, and
-its solves run on one BLAS thread (docs/DESIGN.md, "The eigensolver").
+the factorization, its solves and ARPACK run on one BLAS thread (docs/DESIGN.md, "The eigensolver",
+"One BLAS thread").
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import time
 import warnings
@@ -32,7 +32,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.sparse import csgraph
-from threadpoolctl import ThreadpoolController, threadpool_limits
+from threadpoolctl import threadpool_limits
 
 from ..errors import InputError, SolverError, check_int
 from .articulation import DEGENERATE_RTOL, eigen_groups
@@ -170,18 +170,6 @@ def _imported(backend: str) -> str:
         return backend
     found = available_backends()  # imports scikit-sparse where it is installed (factorize says if missing)
     return found[0] if backend == "auto" else backend
-
-
-def _solver_blas_single_threaded():
-    """Limit to one thread every BLAS that numpy's and scipy's own wheels do
-    not bring (CHOLMOD's system OpenBLAS): the solves stay single-threaded and
-    no second pool spins against ARPACK's, which keeps its threads."""
-    controller = ThreadpoolController()
-    own = {"libscipy_openblas"}
-    others = [lib.filepath for lib in controller.lib_controllers if lib.user_api == "blas" and lib.prefix not in own]
-    if not others:
-        return contextlib.nullcontext()
-    return controller.select(filepath=others).limit(limits=1)
 
 
 def _lanczos(H, shift, solve, B, k, rng, tol):
@@ -402,7 +390,7 @@ def lowest_first(H: sp.spmatrix, n_modes: int, first: int | None, *, points: np.
         values, vectors, backend_used = _sparse_modes(H, Z, n_solve, shift, backend, rng, tol, lambda: degenerate)
         return finished(values, vectors, backend_used, n_modes, time.perf_counter() - t0), None
     solve, backend_used = _factorized(H, shift, backend)
-    with _solver_blas_single_threaded():
+    with threadpool_limits(limits=1, user_api="blas"):  # ARPACK's own BLAS too
         values, vectors = _lanczos(H, shift, solve, Z, n_low, rng, tol)
     order = np.argsort(values, kind="stable")
     values, vectors = values[order], vectors[:, order]
@@ -481,7 +469,7 @@ def _sparse_modes(H: sp.csr_matrix, Z: np.ndarray, n: int, shift: float, backend
     Lanczos's missed partners searched for when ``search_missed()`` (:func:`may_be_degenerate`):
     ``(values (n,) ascending, vectors (3N, n), backend)``."""
     solve, backend_used = _factorized(H, shift, backend)
-    with _solver_blas_single_threaded():
+    with threadpool_limits(limits=1, user_api="blas"):  # ARPACK's own BLAS too
         vals, vecs = _lanczos(H, shift, solve, Z, n, rng, tol)
         if search_missed():
             vals, vecs = _missed_partners(H, shift, solve, Z, vals, vecs, rng, tol)
