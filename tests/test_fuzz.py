@@ -23,7 +23,8 @@ FAST = ["--modes", "10", "--max-points", "150"]
 SEEDS = {"test_truncated": 45, "test_nonfinite": 30, "test_scale": 16, "test_tiny": 6,
          "test_duplicate_and_flipped_faces": 10, "test_non_manifold": 10, "test_single_triangle": 6, "test_dust": 10,
          "test_many_faces_few_vertices": 3, "test_random_bytes_after_a_header": 90, "test_gltf_fields": 60,
-         "test_empty_file": 10, "test_folder_of_odd_inputs": 6, "test_unwritable_output": 4, "test_earlier_result": 8}
+         "test_empty_file": 10, "test_folder_of_odd_inputs": 6, "test_unwritable_output": 4, "test_earlier_result": 8,
+         "test_files_that_no_result_wrote_are_kept": 3}
 SLOW = 10
 
 
@@ -373,6 +374,30 @@ def test_earlier_result(tmp_path, capfd, seed):
     other = _mesh_file(tmp_path, rng, p, f, stem="other")
     _check(other, out, capfd, *(["--no-rig"] if seed % 3 else []), expect=(0,), preview=seed % 4 == 1)
     assert not set(old.items()) & set(_inodes(out).items())  # every file is new
+
+
+def test_files_that_no_result_wrote_are_kept(tmp_path, capfd, seed):
+    """A folder that holds the input itself, or the user's own files of a result's names (a rig.glb, a
+    parts.ply) and no result of ours: exit 2, one line, every file as it was; other files stay beside a result."""
+    rng = _rng("foreign", seed)
+    p, _ = _base(rng)
+    folder = tmp_path / "work"
+    folder.mkdir()
+    mine = folder / "weights.npy"  # a cloud whose name is one of a result's
+    np.save(mine, p)
+    case = seed % 3
+    if case:
+        (folder / ["rig.glb", "parts.ply"][case - 1]).write_bytes(b"the user's own")
+    before = {q.name: q.read_bytes() for q in folder.iterdir()}
+    _check(mine, folder, capfd, "--no-rig", expect=(2,))
+    assert {q.name: q.read_bytes() for q in folder.iterdir()} == before
+    (folder / "notes.txt").write_text("kept")
+    other = _mesh_file(tmp_path, rng, *_base(rng), stem="other")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "notes.txt").write_text("kept")
+    code, err = _run(["-q", "decompose", str(other), "-o", str(tmp_path / "out"), *FAST, "--no-preview"], capfd)
+    assert code == 0, err
+    assert (tmp_path / "out" / "notes.txt").read_text() == "kept" and (tmp_path / "out" / "summary.json").exists()
 
 
 def test_folder_of_odd_inputs(tmp_path, capfd, seed):

@@ -241,7 +241,7 @@ def run_one(input_path: str, outroot: str, name: str, options: dict, *, preview:
     from threadpoolctl import threadpool_limits
 
     from . import __version__
-    from .outputs import write_outputs
+    from .outputs import check_result_folder, write_outputs
     from .pipeline import decompose
     from .shape import load
 
@@ -261,6 +261,7 @@ def run_one(input_path: str, outroot: str, name: str, options: dict, *, preview:
             path, outdir = Path(input_path), Path(outroot) / name
             if not path.is_file():
                 raise InputError(f"no such file: {path}")
+            check_result_folder(outdir, [path])
             shape = load(path)
             loaded = time.perf_counter() - t
             dec = decompose(shape, **options)
@@ -338,8 +339,8 @@ def _engine(client, scheduler, jobs, memory_limit):
         finally:
             c.close()
         return
-    # the cores a worker's own: two workers of one BLAS thread on two cores, one worker of two
-    # (a single decompose's eigensolve uses both: 3.6 s a model, 6.5 s on one thread)
+    # the cores a worker's own: two workers of one BLAS thread on two cores, one worker of two (a
+    # decompose itself keeps one BLAS thread and forks stages onto its other core: docs/DESIGN.md)
     blas = max(1, _cores() // max(int(jobs), 1))
     environ = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}),
                "OMP_NUM_THREADS": blas, "OPENBLAS_NUM_THREADS": blas, "MKL_NUM_THREADS": blas}

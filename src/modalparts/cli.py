@@ -23,7 +23,7 @@ from .batch import expand_inputs, folder_names
 from .batch import run as run_batch
 from .errors import InputError, ModalPartsError
 from .evaluation import evaluate
-from .outputs import staged, write_outputs, write_rig_files
+from .outputs import check_result_folder, staged, write_outputs, write_rig_files
 
 log = logging.getLogger("modalparts")
 
@@ -300,6 +300,7 @@ def _decompose_one(args, input_path: Path, outdir: Path) -> int:
 
     t = time.perf_counter()
     _check_writable(outdir)
+    check_result_folder(outdir, [input_path])
     shape = load(input_path)
     loaded = time.perf_counter() - t
     log.info("loaded %s: %d points, %s faces", input_path.name, len(shape.points),

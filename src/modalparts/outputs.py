@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -12,8 +13,9 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from .beside import Beside
+from .errors import InputError
 
-__all__ = ["RESULT_FILES", "staged", "write_outputs", "write_rig_files"]
+__all__ = ["RESULT_FILES", "check_result_folder", "staged", "write_outputs", "write_rig_files"]
 
 log = logging.getLogger("modalparts")
 
@@ -23,19 +25,52 @@ RESULT_FILES = ("labels.txt", "faces.seg", "parts.ply", "modes.npz", "weights.np
                 "skeleton.bvh", "rig.txt", "preview.png", "summary.json")
 
 
+def earlier_result(outdir: Path) -> set[str] | None:
+    """The files an earlier result in `outdir` wrote, as its summary.json lists them; None when
+    `outdir` holds no result of ours (no summary.json, or one that is not ours)."""
+    try:
+        summary = json.loads((Path(outdir) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(summary, dict) or not {"version", "n_parts"} <= summary.keys():
+        return None
+    files = summary.get("files")
+    if not isinstance(files, list):  # a result written before summaries listed their files
+        return set(RESULT_FILES)
+    return set(RESULT_FILES) & {f for f in files if isinstance(f, str)}
+
+
+def check_result_folder(outdir: Path, inputs=()) -> None:
+    """An InputError, before any work, when writing a result into `outdir` would overwrite a
+    file that is not an earlier result's: a file of a result's name in a folder that holds no
+    result of ours, or one of the `inputs` (paths) themselves."""
+    outdir = Path(outdir)
+    if not outdir.is_dir():
+        return
+    ours = earlier_result(outdir) or set()
+    foreign = sorted(n for n in RESULT_FILES if os.path.lexists(outdir / n) and n not in ours)
+    if foreign:
+        raise InputError(f"{outdir} holds {', '.join(foreign)}, which no earlier result of modalparts wrote; "
+                         "choose another output folder")
+    for path in inputs:
+        if Path(path).name in RESULT_FILES and Path(path).resolve().parent == outdir.resolve():
+            raise InputError(f"the result would overwrite its input {Path(path).name}; choose another output folder")
+
+
 @contextmanager
 def staged(outdir: Path):
     """A temporary folder inside `outdir` and the list of file names written there. When the
     block succeeds the files move into `outdir`, summary.json last (an earlier one is removed
     first, so a half-updated folder never looks complete, and so are the earlier result's files
-    that this one does not write: a run without the rig leaves no old rig beside the new parts);
-    the folder is removed either way."""
+    that this one does not write: a run without the rig leaves no old rig beside the new parts;
+    a file that no earlier result listed is never removed); the folder is removed either way."""
     tmp = Path(tempfile.mkdtemp(prefix=".modalparts-", dir=outdir))
     names: list[str] = []
     try:
         yield tmp, names
+        stale = (earlier_result(outdir) or set()) - set(names)
         (outdir / "summary.json").unlink(missing_ok=True)
-        for name in set(RESULT_FILES) - set(names):
+        for name in stale:
             (outdir / name).unlink(missing_ok=True)
         for name in sorted(names, key=lambda n: n == "summary.json"):  # stable: the others keep their order
             os.replace(tmp / name, outdir / name)
