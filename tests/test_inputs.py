@@ -25,7 +25,8 @@ def _gltf(arrays):
     blob, index = b"", {}
     types = {1: "SCALAR", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
     codes = {np.dtype(np.float32): pygltflib.FLOAT, np.dtype(np.uint32): pygltflib.UNSIGNED_INT,
-             np.dtype(np.uint16): pygltflib.UNSIGNED_SHORT}
+             np.dtype(np.uint16): pygltflib.UNSIGNED_SHORT, np.dtype(np.int16): pygltflib.SHORT,
+             np.dtype(np.uint8): pygltflib.UNSIGNED_BYTE}
     for name, (a, target) in arrays.items():
         a = np.ascontiguousarray(a)
         width = 1 if a.ndim == 1 else a.shape[1]
@@ -502,3 +503,135 @@ def test_complex_coordinates_are_said(tmp_path):
     np.save(tmp_path / "c.npy", np.ones((100, 3), np.complex128) * (1 + 2j))
     with pytest.raises(InputError, match="complex numbers"):
         load(tmp_path / "c.npy")
+
+
+def _save_glb(g, blob, path):
+    g.set_binary_blob(blob)
+    g.save_binary(str(path))
+    return path
+
+
+def _ball_gltf(**more):
+    """A sphere's positions (float32) and triangles, with `more` arrays, as :func:`_gltf`."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    arrays = {"pos": (ball.vertices.astype(np.float32), pygltflib.ARRAY_BUFFER),
+              "tri": (ball.faces.astype(np.uint32).ravel(), pygltflib.ELEMENT_ARRAY_BUFFER), **more}
+    return ball, *_gltf(arrays)
+
+
+@pytest.mark.parametrize("dtype", [np.int16, np.uint8])
+def test_gltf_quantized_positions_are_read_normalized(tmp_path, dtype):
+    """KHR_mesh_quantization's normalized integer positions were read as the raw integers: a sphere
+    32767 (or 255) times too large, exit 0. They are mapped to [-1, 1] ([0, 1]) as glTF says."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    top = float(np.iinfo(dtype).max)
+    unit = ball.vertices if dtype == np.int16 else (ball.vertices + 1) / 2
+    q = np.round(unit * top).astype(dtype)
+    g, blob, ix = _gltf({"pos": (q, pygltflib.ARRAY_BUFFER),
+                         "tri": (ball.faces.astype(np.uint32).ravel(), pygltflib.ELEMENT_ARRAY_BUFFER)})
+    g.accessors[ix["pos"]].normalized = True
+    g.extensionsUsed = g.extensionsRequired = ["KHR_mesh_quantization"]
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0, scale=[2.0] * 3)], [pygltflib.Scene(nodes=[0])], 0
+    shape = load(_save_glb(g, blob, tmp_path / "m.glb"))
+    np.testing.assert_allclose(shape.points, 2 * np.maximum(q / top, -1), atol=1e-6)
+    assert np.array_equal(shape.faces, ball.faces)
+
+
+def test_gltf_morph_targets_are_applied_at_their_default_weights(tmp_path):
+    """A mesh's default morph weights (and a node's own) were ignored: the base shape was analysed,
+    not the one a viewer shows."""
+    ball, g, blob, ix = _ball_gltf(dx=(np.tile(np.float32([[1.0, 0, 0]]), (42, 1)), pygltflib.ARRAY_BUFFER),
+                                   dz=(np.tile(np.float32([[0, 0, 1.0]]), (42, 1)), pygltflib.ARRAY_BUFFER))
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    g.meshes[0].primitives[0].targets = [{"POSITION": ix["dx"]}, {"POSITION": ix["dz"]}]
+    g.meshes[0].weights = [0.5, 0.0]
+    g.nodes = [pygltflib.Node(mesh=0), pygltflib.Node(mesh=0, translation=[10.0, 0, 0])]
+    g.scenes, g.scene = [pygltflib.Scene(nodes=[0, 1])], 0
+    _save_glb(g, blob, tmp_path / "m.gltf.glb")
+    data = (tmp_path / "m.gltf.glb").read_bytes()  # a node's own weights: pygltflib's Node has no field for them
+    size = struct.unpack_from("<I", data, 12)[0]
+    header = json.loads(data[20:20 + size])
+    header["nodes"][1]["weights"] = [0.0, 2.0]
+    text = json.dumps(header).encode()
+    text += b" " * (-len(text) % 4)
+    rest = data[20 + size:]
+    (tmp_path / "m.glb").write_bytes(struct.pack("<4sII", b"glTF", 2, 20 + len(text) + len(rest))
+                                     + struct.pack("<I4s", len(text), b"JSON") + text + rest)
+    shape = load(tmp_path / "m.glb")
+    expect = np.vstack([ball.vertices + [0.5, 0, 0], ball.vertices + [10.0, 0, 2.0]])
+    np.testing.assert_allclose(np.sort(shape.points, axis=0), np.sort(expect, axis=0), atol=1e-6)
+
+
+def test_gltf_gpu_instances_are_each_read(tmp_path):
+    """EXT_mesh_gpu_instancing's instances were dropped: one sphere read of three."""
+    shift = np.float32([[0, 0, 0], [5, 0, 0], [0, 5, 0]])
+    ball, g, blob, ix = _ball_gltf(t=(shift, None))
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    g.extensionsUsed = g.extensionsRequired = ["EXT_mesh_gpu_instancing"]
+    g.nodes = [pygltflib.Node(mesh=0, translation=[0, 0, 1.0],
+                              extensions={"EXT_mesh_gpu_instancing": {"attributes": {"TRANSLATION": ix["t"]}}})]
+    g.scenes, g.scene = [pygltflib.Scene(nodes=[0])], 0
+    shape = load(_save_glb(g, blob, tmp_path / "m.glb"))
+    expect = np.vstack([ball.vertices + s + [0, 0, 1.0] for s in shift])
+    np.testing.assert_allclose(np.sort(shape.points, axis=0), np.sort(expect, axis=0), atol=1e-6)
+    assert len(shape.faces) == 3 * len(ball.faces)
+
+
+def test_gltf_primitives_sharing_their_positions_give_one_label_per_vertex(tmp_path):
+    """A mesh split into two primitives (by material) over one position accessor: its vertices were
+    read once per primitive, 84 labels for 42 vertices."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    half = len(ball.faces) // 2
+    g, blob, ix = _gltf({"pos": (ball.vertices.astype(np.float32), pygltflib.ARRAY_BUFFER),
+                         "a": (ball.faces[:half].astype(np.uint32).ravel(), pygltflib.ELEMENT_ARRAY_BUFFER),
+                         "b": (ball.faces[half:].astype(np.uint32).ravel(), pygltflib.ELEMENT_ARRAY_BUFFER)})
+    attrs = pygltflib.Attributes(POSITION=ix["pos"])
+    g.meshes = [pygltflib.Mesh(primitives=[pygltflib.Primitive(attributes=attrs, indices=ix["a"], material=0),
+                                           pygltflib.Primitive(attributes=attrs, indices=ix["b"], material=1)])]
+    g.materials = [pygltflib.Material(), pygltflib.Material()]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
+    shape = load(_save_glb(g, blob, tmp_path / "m.glb"))
+    np.testing.assert_allclose(shape.points, ball.vertices, atol=1e-6)
+    assert np.array_equal(shape.faces, ball.faces)
+
+
+def test_gltf_point_meshes_are_all_read_and_a_parent_folders_buffer_found(tmp_path):
+    """Two meshes of points only: the first alone was read. A .gltf whose buffer is '../m.bin' was
+    refused (trimesh's resolver keeps to the file's folder)."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    p = ball.vertices.astype(np.float32)
+    g, blob, ix = _gltf({"pos": (p, pygltflib.ARRAY_BUFFER), "pos2": (p + 3, pygltflib.ARRAY_BUFFER)})
+    g.meshes = [pygltflib.Mesh(primitives=[pygltflib.Primitive(attributes=pygltflib.Attributes(POSITION=ix[k]),
+                                                               mode=pygltflib.POINTS)]) for k in ("pos", "pos2")]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0), pygltflib.Node(mesh=1)], [pygltflib.Scene(nodes=[0, 1])], 0
+    (tmp_path / "sub").mkdir()
+    g.buffers[0].uri = "../m.bin"
+    (tmp_path / "m.bin").write_bytes(blob)
+    g.save_json(str(tmp_path / "sub" / "m.gltf"))
+    shape = load(tmp_path / "sub" / "m.gltf")
+    assert shape.faces is None
+    np.testing.assert_allclose(np.sort(shape.points, axis=0), np.sort(np.vstack([p, p + 3]), axis=0), atol=1e-6)
+
+
+@pytest.mark.parametrize("case", ["unknown", "meshopt"])
+def test_gltf_required_extensions_that_change_geometry_are_said(tmp_path, capsys, case):
+    """A required extension the reader does not honour was ignored without a word (glTF asks a reader
+    to refuse it); meshopt-compressed buffers ended in an IndexError or 'all points coincide'.
+    A required extension of materials only is read."""
+    ball, g, blob, ix = _ball_gltf()
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
+    g.extensionsUsed = g.extensionsRequired = ["KHR_materials_unlit"]
+    assert len(load(_save_glb(g, blob, tmp_path / "ok.glb")).points) == len(ball.vertices)
+    if case == "unknown":
+        g.extensionsUsed = g.extensionsRequired = ["EXT_acme_warp"]
+    else:
+        g.extensionsUsed = ["EXT_meshopt_compression"]
+        g.bufferViews[0].extensions = {"EXT_meshopt_compression": {"buffer": 0, "byteLength": 10, "count": 42,
+                                                                   "byteStride": 12, "mode": "ATTRIBUTES"}}
+    _save_glb(g, blob, tmp_path / "m.glb")
+    assert main(["-q", "decompose", str(tmp_path / "m.glb"), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    said = "EXT_acme_warp" if case == "unknown" else "meshopt"
+    assert len(err) == 1 and said in err[0], err

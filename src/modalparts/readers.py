@@ -37,8 +37,10 @@ def read(path: Path):
 
     Meshes: OBJ, OFF (also nOFF, 4OFF), PLY (``face`` polygons and
     ``tristrips``), STL, glTF/GLB (the default scene, node transforms applied;
-    skinned meshes as their vertices hold them, sparse accessors and triangle
-    fans, Draco-compressed meshes with DracoPy). Point
+    skinned meshes as their vertices hold them, sparse accessors, triangle
+    fans, quantized positions, morph targets at their default weights, GPU
+    instances, Draco-compressed meshes with DracoPy; other required extensions
+    that may change the geometry, meshopt among them, are refused). Point
     clouds: PLY without faces, XYZ / PTS / TXT text (the first three columns
     of each row), NPY ``(N, 3)``.
 
@@ -450,6 +452,13 @@ _READERS = {".obj": _load_obj, ".off": _load_off, ".ply": _load_ply}
 
 
 _DRACO = "KHR_draco_mesh_compression"
+_INSTANCING = "EXT_mesh_gpu_instancing"
+_MESHOPT = "EXT_meshopt_compression"
+#: the required glTF extensions that the reader honours (Draco with DracoPy), and those that change no
+#: geometry (materials, textures, lights); any other required one is refused, as glTF asks of a reader
+_READ = {_DRACO, _INSTANCING, "KHR_mesh_quantization"}
+_NO_GEOMETRY = ("KHR_materials_", "KHR_texture_", "EXT_texture_", "KHR_lights_", "EXT_lights_", "MSFT_texture_",
+                "KHR_xmp", "KHR_animation_pointer")
 
 
 def _load_trimesh(path: Path, suffix: str):
@@ -465,7 +474,10 @@ def _load_trimesh(path: Path, suffix: str):
         if not geoms:
             raise InputError(f"{path.name} holds no geometry")
         meshes = [g for g in geoms if isinstance(g, trimesh.Trimesh)]
-        obj = trimesh.util.concatenate(meshes) if meshes else geoms[0]
+        if meshes:
+            obj = trimesh.util.concatenate(meshes)
+        else:  # points only: every point set of the scene
+            obj = trimesh.PointCloud(np.concatenate([np.asarray(g.vertices) for g in geoms]))
     vertices = np.asarray(obj.vertices)
     faces = getattr(obj, "faces", None)
     if faces is not None and len(faces) == 0:
@@ -517,6 +529,7 @@ def _gltf_source(path: Path, suffix: str):
     if scenes and not (isinstance(scene, int) and 0 <= scene < len(scenes)):
         raise InputError(f"cannot read {path.name}: its default scene {scene!r} is not one of its {len(scenes)} "
                          f"scenes")
+    _check_extensions(header, path.name)
     draco = _needs_draco(header)
     if draco:
         try:
@@ -538,6 +551,20 @@ def _gltf_source(path: Path, suffix: str):
     return io.BytesIO(data), {"file_type": suffix[1:], "resolver": _gltf_resolver(path)}, draco
 
 
+def _check_extensions(header: dict, name: str) -> None:
+    """An InputError for a glTF that requires an extension the reader does not honour and that
+    may change its geometry, or whose buffers are meshopt-compressed (trimesh reads neither)."""
+    required = header.get("extensionsRequired", [])
+    views = [bv for bv in header.get("bufferViews", []) if isinstance(bv, dict)]
+    if _MESHOPT in required or any(_MESHOPT in bv.get("extensions", {}) for bv in views):
+        raise InputError(f"cannot read {name}: its buffers are meshopt-compressed ({_MESHOPT}), which the reader "
+                         "cannot decode (gltfpack or gltf-transform can write it uncompressed)")
+    for ext in required:
+        if ext not in _READ and not str(ext).startswith(_NO_GEOMETRY):
+            raise InputError(f"cannot read {name}: it requires the glTF extension {ext}, which the reader "
+                             "does not support")
+
+
 def _beside(path: Path, uri: str) -> Path | None:
     """The file a glTF's relative `uri` names beside it (as written, or percent-decoded as
     URIs are: 'my%20mesh.bin'), or None."""
@@ -553,8 +580,8 @@ def _gltf_resolver(path: Path):
 
     class Resolver(trimesh.resolvers.FilePathResolver):
         def get(self, name):
-            found = _beside(path, name)
-            return super().get(name if found is None else str(found.relative_to(path.parent)))
+            found = _beside(path, name)  # also '../shared.bin', which trimesh's own check refuses
+            return super().get(name) if found is None else found.read_bytes()
 
     return Resolver(path)
 
@@ -607,47 +634,174 @@ _WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "
 _FAN = 6
 
 
+class _Appended:
+    """New accessors for a glTF's JSON, their arrays in one new buffer of a ``data:`` URI (made by
+    :meth:`close`); `buffers` gives the file's buffers' bytes, read once when first needed."""
+
+    def __init__(self, header: dict, buffers):
+        self.header, self._buffers, self._data, self.blob = header, buffers, None, bytearray()
+        self.buffer = None
+
+    @property
+    def data(self) -> list:
+        if self._data is None:
+            self._data = self._buffers()
+        return self._data
+
+    def plain(self, array: np.ndarray, like: dict) -> int:
+        """A new accessor over a new view of `array`, its other fields `like`'s; its index."""
+        h = self.header
+        if self.buffer is None:
+            h.setdefault("buffers", []).append({})
+            self.buffer = len(h["buffers"]) - 1
+        views = h.setdefault("bufferViews", [])
+        self.blob.extend(b"\0" * (-len(self.blob) % 4))
+        views.append({"buffer": self.buffer, "byteOffset": len(self.blob), "byteLength": array.nbytes})
+        self.blob.extend(array.tobytes())
+        accessor = {k: v for k, v in like.items() if k not in ("sparse", "byteOffset", "bufferView", "normalized")}
+        h["accessors"].append({**accessor, "bufferView": len(views) - 1, "count": len(array)})
+        return len(h["accessors"]) - 1
+
+    def floats(self, index: int) -> np.ndarray:
+        """Accessor `index` as float32 values (normalized integers mapped to [-1, 1] or [0, 1])."""
+        a = self.header["accessors"][index]
+        x = _accessor_array(self.header, self.data, index)
+        if a.get("normalized") and x.dtype.kind in "iu":
+            top = float(np.iinfo(x.dtype).max)
+            return np.maximum(x / top, -1.0).astype(np.float32)
+        return x.astype(np.float32)
+
+    def positions(self, values: np.ndarray, like: dict) -> int:
+        """A new float VEC3 position accessor of `values`, with its min and max."""
+        v = np.ascontiguousarray(values, np.float32)
+        meta = {k: like[k] for k in ("name",) if k in like}
+        return self.plain(v, {**meta, "componentType": 5126, "type": "VEC3", "min": v.min(axis=0).tolist(),
+                              "max": v.max(axis=0).tolist()})
+
+    def close(self) -> bool:
+        if self.buffer is None:
+            return False
+        self.header["buffers"][self.buffer] = {
+            "byteLength": len(self.blob), "uri": "data:application/octet-stream;base64," + base64.b64encode(
+                self.blob).decode()}
+        return True
+
+
 def _as_trimesh_reads(header: dict, buffers) -> bool:
     """Rewrite in place what of a glTF's meshes trimesh would misread without a word, so that it
-    reads it right: positions or indices in sparse accessors (it ignores the substitutions: a wrong
-    shape) become plain ones, and triangle fans (primitive mode 6: dropped) triangles, their arrays
-    in a new buffer of a ``data:`` URI. `buffers` gives the file's buffers' bytes (called only if
-    needed). Whether anything changed."""
-    todo = [prim for prim in _primitives(header)
-            if prim.get("mode") == _FAN or any("sparse" in _accessor(header, i) for i in (_position(prim),
-                                                                                          prim.get("indices")))]
-    if not todo:
-        return False
-    data, blob = buffers(), bytearray()
-    header.setdefault("buffers", []).append({})
-    views = header.setdefault("bufferViews", [])
+    reads it right, the new arrays in a buffer of a ``data:`` URI: positions or indices in sparse
+    accessors (it ignores the substitutions) and normalized (quantized) positions (it reads the
+    raw integers) become plain floats, triangle fans (mode 6: dropped) triangles, morph targets
+    are applied at the default weights (it shows the base shape), primitives that share their
+    positions become one (it copies the vertices per primitive: labels per copy, not per vertex
+    of the file), and EXT_mesh_gpu_instancing's instances become nodes (it draws one). `buffers`
+    gives the file's buffers' bytes (called only if needed). Whether anything changed."""
+    new = _Appended(header, buffers)
+    changed = _instanced(header, new)
+    _dense(header, new)
+    _morphed(header, new)
+    _merged_primitives(header, new)
+    return new.close() or changed
 
-    def plain(array: np.ndarray, like: dict) -> int:  # a new accessor over a new view of `array`
-        blob.extend(b"\0" * (-len(blob) % 4))
-        views.append({"buffer": len(header["buffers"]) - 1, "byteOffset": len(blob), "byteLength": array.nbytes})
-        blob.extend(array.tobytes())
-        accessor = {k: v for k, v in like.items() if k not in ("sparse", "byteOffset", "bufferView")}
-        header["accessors"].append({**accessor, "bufferView": len(views) - 1, "count": len(array)})
-        return len(header["accessors"]) - 1
 
+def _dense(header: dict, new: _Appended) -> None:
+    """Sparse or normalized positions, sparse indices and fans, as plain accessors."""
     dense: dict = {}
-    for prim in todo:
-        for key, index in (("POSITION", _position(prim)), ("indices", prim.get("indices"))):
-            if "sparse" in _accessor(header, index):
-                if index not in dense:
-                    dense[index] = plain(_accessor_array(header, data, index), header["accessors"][index])
-                (prim["attributes"] if key == "POSITION" else prim)[key] = dense[index]
+    for prim in _primitives(header):
+        if _DRACO in prim.get("extensions", {}):
+            continue  # decoded by trimesh with DracoPy
+        pos, idx = _position(prim), prim.get("indices")
+        a = _accessor(header, pos)
+        if "sparse" in a or (a.get("normalized") and a.get("componentType") != 5126):
+            if pos not in dense:
+                dense[pos] = new.positions(new.floats(pos), a)
+            prim["attributes"]["POSITION"] = dense[pos]
+        if "sparse" in _accessor(header, idx):
+            if idx not in dense:
+                dense[idx] = new.plain(_accessor_array(header, new.data, idx), header["accessors"][idx])
+            prim["indices"] = dense[idx]
         if prim.get("mode") == _FAN:
             if "indices" in prim:
-                fan = _accessor_array(header, data, prim["indices"]).ravel().astype(np.uint32)
+                fan = _accessor_array(header, new.data, prim["indices"]).ravel().astype(np.uint32)
             else:
                 fan = np.arange(_accessor(header, _position(prim)).get("count", 0), dtype=np.uint32)
             tri = np.column_stack([np.full(max(len(fan) - 2, 0), fan[:1]), fan[1:-1], fan[2:]]).ravel()
-            prim["indices"] = plain(tri, {"componentType": 5125, "type": "SCALAR"})
+            prim["indices"] = new.plain(tri, {"componentType": 5125, "type": "SCALAR"})
             prim["mode"] = 4
-    header["buffers"][-1] = {"byteLength": len(blob),
-                             "uri": "data:application/octet-stream;base64," + base64.b64encode(blob).decode()}
-    return True
+
+
+def _morphed(header: dict, new: _Appended) -> None:
+    """Each mesh's morph targets applied to its positions at its default weights (a node's own
+    weights give that node a copy of the mesh morphed by them)."""
+    meshes = header.get("meshes", [])
+    for node in header.get("nodes", []):
+        m = node.get("mesh")
+        if "weights" in node and isinstance(m, int) and 0 <= m < len(meshes) \
+                and list(node["weights"]) != list(meshes[m].get("weights", [])):
+            meshes.append({**json.loads(json.dumps(meshes[m])), "weights": list(node["weights"])})
+            node["mesh"] = len(meshes) - 1
+    for mesh in meshes:
+        w = np.asarray(mesh.get("weights", []), np.float64)
+        if not w.size or not w.any():
+            continue
+        for prim in mesh.get("primitives", []):
+            targets, pos = prim.get("targets", []), _position(prim)
+            if not targets or pos is None:
+                continue
+            p = new.floats(pos).astype(np.float64)
+            for weight, target in zip(w, targets, strict=False):
+                if weight and target.get("POSITION") is not None:
+                    p += weight * new.floats(target["POSITION"])
+            prim["attributes"]["POSITION"] = new.positions(p, header["accessors"][pos])
+            prim.pop("targets")
+        mesh.pop("weights")
+
+
+def _merged_primitives(header: dict, new: _Appended) -> None:
+    """A mesh's triangle primitives that share one position accessor (a mesh split by material)
+    made one primitive, so that its vertices are read once."""
+    for mesh in header.get("meshes", []):
+        prims = mesh.get("primitives", [])
+        groups: dict = {}
+        for k, prim in enumerate(prims):
+            if prim.get("mode", 4) == 4 and _position(prim) is not None and _DRACO not in prim.get("extensions", {}):
+                groups.setdefault(_position(prim), []).append(k)
+        drop = set()
+        for pos, ks in groups.items():
+            if len(ks) < 2:
+                continue
+            n = _accessor(header, pos).get("count", 0)
+            tri = [(_accessor_array(header, new.data, prims[k]["indices"]).ravel() if "indices" in prims[k]
+                    else np.arange(n)).astype(np.uint32) for k in ks]
+            prims[ks[0]]["indices"] = new.plain(np.concatenate(tri), {"componentType": 5125, "type": "SCALAR"})
+            drop.update(ks[1:])
+        if drop:
+            mesh["primitives"] = [p for k, p in enumerate(prims) if k not in drop]
+
+
+def _instanced(header: dict, new: _Appended) -> bool:
+    """EXT_mesh_gpu_instancing: each instance of a node's mesh as a child node of its own, with
+    the instance's translation, rotation and scale (in the node's frame, as the extension says)."""
+    nodes = header.get("nodes", [])
+    changed = False
+    for node in list(nodes):
+        ext = node.get("extensions", {}).get(_INSTANCING)
+        if not isinstance(ext, dict) or "mesh" not in node:
+            continue
+        attrs = ext.get("attributes", {})
+        trs = {k: new.floats(attrs[k]).astype(np.float64) for k in ("TRANSLATION", "ROTATION", "SCALE") if k in attrs}
+        count = min((len(v) for v in trs.values()), default=0)
+        mesh = node.pop("mesh")
+        node["extensions"].pop(_INSTANCING)
+        for i in range(count):  # one node per instance: the JSON's own unit, not a hot path
+            child = {"mesh": mesh}
+            for key, field in (("TRANSLATION", "translation"), ("ROTATION", "rotation"), ("SCALE", "scale")):
+                if key in trs:
+                    child[field] = trs[key][i].tolist()
+            nodes.append(child)
+            node.setdefault("children", []).append(len(nodes) - 1)
+        changed = True
+    return changed
 
 
 def _buffers(header: dict, rest: bytes, path: Path) -> list:
