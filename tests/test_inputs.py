@@ -635,3 +635,58 @@ def test_gltf_required_extensions_that_change_geometry_are_said(tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()
     said = "EXT_acme_warp" if case == "unknown" else "meshopt"
     assert len(err) == 1 and said in err[0], err
+
+
+def _stl_ascii(tri: np.ndarray, name: str, upper: bool = False) -> str:
+    rows = [f"solid {name}"]
+    for t in tri:
+        corners = (f"      vertex {x:.17g} {y:.17g} {z:.17g}" for x, y, z in t)
+        rows += ["  facet normal 0 0 0", "    outer loop", *corners, "    endloop", "  endfacet"]
+    text = "\n".join(rows + [f"endsolid {name}", ""])
+    return text.upper() if upper else text
+
+
+@pytest.mark.parametrize("name", ["vertex group", "part 1 facet 2", "UPPER"])
+def test_ascii_stl_whatever_its_solid_is_named(tmp_path, name):
+    """An ASCII STL whose solid's name held the word 'vertex' was refused with trimesh's parser
+    error; its vertex rows are what it holds (upper-case keywords too)."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    tri = ball.vertices[ball.faces]
+    (tmp_path / "m.stl").write_text(_stl_ascii(tri, name, upper=name == "UPPER"))
+    shape = load(tmp_path / "m.stl")
+    np.testing.assert_allclose(shape.points, tri.reshape(-1, 3))
+    assert np.array_equal(shape.faces, np.arange(3 * len(tri)).reshape(-1, 3))
+
+
+@pytest.mark.parametrize("wrong", [-10, 10, "cut"])
+def test_binary_stl_whose_count_is_wrong(tmp_path, capsys, wrong):
+    """A binary STL whose header's facet count is off was 'holds no geometry': the facets its size holds
+    are read, with a warning; a file cut inside a facet is refused, naming the count and the size."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    tri = ball.vertices[ball.faces].astype(np.float32)
+    facets = np.zeros(len(tri), [("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    facets["v"] = tri
+    count = len(tri) + (0 if wrong == "cut" else wrong)
+    body = facets.tobytes()[:-7] if wrong == "cut" else facets.tobytes()
+    (tmp_path / "m.stl").write_bytes(b"solid exported".ljust(80, b" ") + struct.pack("<I", count) + body)
+    if wrong == "cut":
+        assert main(["-q", "decompose", str(tmp_path / "m.stl"), "-o", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"says {count} facets" in err[0], err
+        return
+    shape = load(tmp_path / "m.stl")
+    np.testing.assert_allclose(shape.points, tri.reshape(-1, 3))
+
+
+@pytest.mark.parametrize("row", ["{:.4f};{:.4f};{:.4f}", "{:.4f}\t{:.4f}\t{:.4f}", "{:.4f} {:.4f} {:.4f}"])
+def test_text_points_with_decimal_commas(tmp_path, row):
+    """'101,2941;200,0000;285,1704' was read as six numbers, the first three kept: a wrong cloud
+    without a word. Separated by semicolons or blanks, commas with no point in the row are decimal."""
+    p = np.random.default_rng(0).normal(size=(50, 3)) * 100
+    (tmp_path / "m.xyz").write_text("".join(row.format(*q).replace(".", ",") + "\n" for q in p))
+    np.testing.assert_allclose(load(tmp_path / "m.xyz").points, np.round(p, 4))
+    (tmp_path / "n.xyz").write_text("".join("{:.0f},{:.0f},{:.0f}\n".format(*q) for q in p))  # commas between
+    np.testing.assert_allclose(load(tmp_path / "n.xyz").points, np.round(p))
+    (tmp_path / "u.xyz").write_text("1 2 3\n1_0 2 3\n4 5 6\n")  # float() reads '1_0' as 10
+    with pytest.raises(InputError, match="line 2: not a number"):
+        load(tmp_path / "u.xyz")

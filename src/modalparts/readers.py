@@ -123,7 +123,7 @@ def _load_text_points(path: Path) -> np.ndarray:
     rows, headed = [], False
     with open(path, encoding="utf-8-sig", errors="replace") as fh:  # -sig: a byte-order mark is no text
         for lineno, line in enumerate(fh, 1):
-            parts = line.replace(",", " ").replace(";", " ").split()
+            parts = _fields(line)
             if not parts or parts[0].startswith(("#", "//")):
                 continue
             if len(parts) < 3:
@@ -131,6 +131,8 @@ def _load_text_points(path: Path) -> np.ndarray:
                     continue  # a .pts header with the point count
                 raise InputError(f"{path.name}, line {lineno}: expected x y z, got {line.strip()!r}")
             try:
+                if any("_" in v for v in parts[:3]):  # float() reads '1_0' as 10
+                    raise ValueError
                 rows.append([float(v) for v in parts[:3]])
             except ValueError:
                 if not rows and not headed:  # a header of column names ("x y z")
@@ -142,6 +144,16 @@ def _load_text_points(path: Path) -> np.ndarray:
     if not rows:
         raise InputError(f"{path.name} holds no points")
     return np.array(rows)
+
+
+def _fields(line: str) -> list[str]:
+    """The values of a text row of coordinates, separated by blanks, commas or semicolons; where
+    they are separated by semicolons or blanks and hold commas but no point ('1,5;2,25;3,0'),
+    the commas are decimal commas."""
+    fields = re.split(r"[;\s]+", line.strip())
+    if len(fields) >= 3 and "," in line and "." not in line:
+        return [f.replace(",", ".") for f in fields]
+    return line.replace(",", " ").replace(";", " ").split()
 
 
 _SPACE = np.zeros(256, bool)
@@ -448,7 +460,42 @@ def _load_ply(path: Path):
     return points, np.concatenate(tris), (np.concatenate(numbers) if polygons else None)
 
 
-_READERS = {".obj": _load_obj, ".off": _load_off, ".ply": _load_ply}
+_FACET = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
+
+
+def _load_stl(path: Path):
+    """An STL's triangles, three points each as the file stores them. Binary when its size is what
+    its facet count says (an ASCII header may begin with 'solid' too), ASCII when it holds ``vertex``
+    rows (whatever its solid's name says), else binary with the facets its size holds when the
+    count is wrong (said), or refused as truncated."""
+    data = path.read_bytes()
+    count = struct.unpack_from("<I", data, 80)[0] if len(data) >= 84 else -1
+    if count >= 0 and len(data) != 84 + 50 * count:
+        text = re.findall(rb"^[ \t]*vertex[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", data, re.MULTILINE | re.IGNORECASE)
+        if text and data.lstrip().lower().startswith(b"solid"):
+            try:
+                corners = np.array(text, dtype=np.float64)
+            except ValueError:
+                raise InputError(f"cannot read {path.name}: a vertex row of its ASCII STL is not three numbers") \
+                    from None
+            if len(corners) % 3:
+                raise InputError(f"cannot read {path.name}: its ASCII STL has {len(corners)} vertex rows, "
+                                 "not three per facet")
+            return corners, np.arange(len(corners)).reshape(-1, 3), None
+        held = (len(data) - 84) // 50
+        if (len(data) - 84) % 50 or held == 0:
+            kind = "neither an ASCII STL (no 'solid' with 'vertex' rows) nor" if not text else "not"
+            raise InputError(f"cannot read {path.name}: {kind} a binary STL (its header says {count} facets, "
+                             f"{84 + 50 * count} bytes, and it holds {len(data)} bytes)")
+        log.warning("%s: its header says %d facets, the file holds %d: all %d read", path.name, count, held, held)
+        count = held
+    if count <= 0:
+        raise InputError(f"{path.name} holds no facets")
+    corners = np.frombuffer(data, _FACET, count=count, offset=84)["corners"].reshape(-1, 3).astype(np.float64)
+    return corners, np.arange(len(corners)).reshape(-1, 3), None
+
+
+_READERS = {".obj": _load_obj, ".off": _load_off, ".ply": _load_ply, ".stl": _load_stl}
 
 
 _DRACO = "KHR_draco_mesh_compression"
