@@ -52,6 +52,19 @@ def test_stiffness_file(tube_file, tmp_path):
     assert json.loads((out / "summary.json").read_text())["parameters"]["stiffness"] is True
 
 
+@pytest.mark.parametrize("values, said", [("1 1e20", "ratio"), ("1e300", "between"), ("", "holds no values")])
+def test_stiffness_beyond_what_double_precision_resolves_is_said(tube_file, tmp_path, capfd, values, said):
+    """A stiffness span of 1e20 gave negative eigenvalues and exit 0; values of 1e300 leaked numpy's
+    overflow warnings; an empty file numpy's warning before the error. Each is one line now."""
+    n = len(trimesh.load(tube_file, process=False).vertices)
+    v = values.split()
+    (tmp_path / "s.txt").write_text("\n".join((v * n)[:n] if v else []))
+    assert main(["-q", "decompose", str(tube_file), "-o", str(tmp_path / "o"), "--modes", "20",
+                 "--stiffness", str(tmp_path / "s.txt"), "--no-preview"]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and said in err[0], err
+
+
 def test_quiet_after_the_command_too(tube_file, tmp_path, capsys):
     assert main(["decompose", str(tube_file), "-o", str(tmp_path / "o"), "--modes", "20", "--parts", "2",
                  "--no-preview", "--no-rig", "--quiet"]) == 0

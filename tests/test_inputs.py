@@ -4,6 +4,7 @@ test writes its files itself."""
 
 import json
 import logging
+import os
 import struct
 import sys
 
@@ -690,3 +691,45 @@ def test_text_points_with_decimal_commas(tmp_path, row):
     (tmp_path / "u.xyz").write_text("1 2 3\n1_0 2 3\n4 5 6\n")  # float() reads '1_0' as 10
     with pytest.raises(InputError, match="line 2: not a number"):
         load(tmp_path / "u.xyz")
+
+
+@pytest.mark.parametrize("short", [0, 1, 2])
+def test_faces_of_fewer_than_three_vertices_keep_their_line_in_faces_seg(tmp_path, short):
+    """A face of two vertices (or one, or none) was left out, so faces.seg had one line fewer than the
+    file has faces and every later line was one face off. It is a triangle of zero area now."""
+    from shapes import capsule_chain
+
+    p, f, _ = capsule_chain(2)
+    half = len(f) // 2
+    rows = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in p] + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f[:half]]
+    if short:
+        rows.append("f " + " ".join(str(v + 1) for v in f[half][:short]))
+        path = tmp_path / "m.obj"
+        path.write_text("\n".join(rows + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f[half:]]) + "\n")
+    else:  # PLY alone writes a face of no vertex
+        head = ["ply", "format ascii 1.0", f"element vertex {len(p)}", "property double x", "property double y",
+                "property double z", f"element face {len(f) + 1}", "property list uchar int vertex_indices",
+                "end_header"]
+        body = ([f"{x:.17g} {y:.17g} {z:.17g}" for x, y, z in p] + [f"3 {a} {b} {c}" for a, b, c in f[:half]]
+                + ["0"] + [f"3 {a} {b} {c}" for a, b, c in f[half:]])
+        path = tmp_path / "m.ply"
+        path.write_text("\n".join(head + body) + "\n")
+    assert main(["-q", "decompose", str(path), "-o", str(tmp_path / "out"), "--no-rig", "--no-preview"]) == 0
+    seg = np.loadtxt(tmp_path / "out" / "faces.seg", dtype=np.int64)
+    assert len(seg) == len(f) + 1
+    whole = np.loadtxt(tmp_path / "out" / "labels.txt", dtype=np.int64)
+    after = np.r_[seg[:half], seg[half + 1:]]  # the file's other faces: their own labels, in their own lines
+    assert (after == whole[f[:, 0]]).mean() > 0.95
+
+
+def test_old_fo_faces_and_a_pipe(tmp_path, capsys):
+    """OBJ's old 'fo' face lines were ignored (the mesh ran as a cloud); a named pipe of a known suffix
+    waited for a writer until killed. The faces are read; the pipe is said in one line."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    rows = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in ball.vertices]
+    (tmp_path / "m.obj").write_text("\n".join(rows + [f"fo {a + 1} {b + 1} {c + 1}" for a, b, c in ball.faces]))
+    assert np.array_equal(load(tmp_path / "m.obj").faces, ball.faces)
+    os.mkfifo(tmp_path / "pipe.obj")
+    assert main(["-q", "decompose", str(tmp_path / "pipe.obj"), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pipe" in err[0], err

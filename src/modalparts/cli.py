@@ -12,6 +12,7 @@ import os
 import sys
 import threading
 import time
+import warnings
 from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
@@ -272,9 +273,13 @@ def _read_stiffness(path):
     if not p.exists():
         raise InputError(f"no such stiffness file: {p}")
     try:
-        values = np.load(p, allow_pickle=False) if p.suffix.lower() == ".npy" else np.loadtxt(p, ndmin=1)
+        with warnings.catch_warnings():  # an empty file: said below, not as numpy's warning
+            warnings.simplefilter("ignore")
+            values = np.load(p, allow_pickle=False) if p.suffix.lower() == ".npy" else np.loadtxt(p, ndmin=1)
     except ValueError as exc:
         raise InputError(f"cannot read stiffness file {p.name}: {exc}") from None
+    if not np.size(values):
+        raise InputError(f"stiffness file {p.name} holds no values")
     return np.asarray(values, dtype=float).ravel()
 
 

@@ -57,6 +57,11 @@ def face_labels_from_vertices(faces: np.ndarray, labels: np.ndarray) -> np.ndarr
     return out
 
 
+#: the largest ratio of two stiffness values: double precision resolves the low modes of the
+#: Hessian up to about 1e16 of conditioning, of which a fine mesh's own takes up to 1e6-1e8
+STIFFNESS_RANGE = 1e8
+
+
 def stiffness_per_point(stiffness, vertex_map: np.ndarray, n_points: int) -> np.ndarray:
     """Average a per-input-vertex stiffness over the input vertices of each analysis point."""
     s = np.asarray(stiffness, dtype=np.float64).ravel()
@@ -64,6 +69,10 @@ def stiffness_per_point(stiffness, vertex_map: np.ndarray, n_points: int) -> np.
         raise InputError(f"`stiffness` needs one value per input vertex ({len(vertex_map)}), got {s.size}")
     if not np.isfinite(s).all() or (s <= 0).any():
         raise InputError("`stiffness` values must be positive and finite")
+    if s.max() > STIFFNESS_RANGE * s.min() or not 1e-100 <= s.min() <= s.max() <= 1e100:
+        # the Hessian's own conditioning comes on top: a wider span leaves its low modes to rounding
+        raise InputError(f"`stiffness` values span {s.min():.3g} to {s.max():.3g}; give values within a "
+                         f"ratio of {STIFFNESS_RANGE:.0e} of each other, between 1e-100 and 1e100")
     total = np.bincount(vertex_map, weights=s, minlength=n_points)
     count = np.bincount(vertex_map, minlength=n_points)
     return total / np.maximum(count, 1)

@@ -67,6 +67,8 @@ def read(path: Path):
         raise InputError(f"no such file: {path}")
     if path.is_dir():
         raise InputError(f"expected a file, got a directory: {path}")
+    if not path.is_file():  # a pipe or a device: reading it waits for a writer
+        raise InputError(f"expected a file, got a pipe or a device: {path}")
     suffix = path.suffix.lower()
     known = sorted(set(MESH_FORMATS) | set(POINT_FORMATS))
     if suffix not in known:
@@ -191,19 +193,23 @@ def _polygons(count: np.ndarray, index: np.ndarray, name: str):
     """Triangles of polygons given one after another (polygon i: the next
     ``count[i]`` entries of `index`): the fan ``(v0, vj, vj+1)`` of each, in file
     order, and for each triangle its polygon's number (``None`` when every
-    polygon is a triangle). Faces of fewer than three vertices are left out
-    (and not numbered)."""
+    polygon is a triangle). A face of one or two vertices is one degenerate
+    triangle (its last vertex repeated), so that every face of the file keeps its
+    number and gets its line in faces.seg (one of no vertex: at vertex 0)."""
     count = np.asarray(count, np.int64)
     start = np.cumsum(count) - count
-    short = count < 3
-    if short.any():
-        log.warning("%s: %d faces of fewer than 3 vertices left out", name, int(short.sum()))
-        count, start = count[~short], start[~short]
-    n = count - 2
+    if (count < 3).any():
+        log.warning("%s: %d faces of fewer than 3 vertices, each kept as a triangle of zero area", name,
+                    int((count < 3).sum()))
+        empty = count == 0
+        if empty.any():
+            index = np.append(index, 0)
+            start, count = np.where(empty, len(index) - 1, start), np.maximum(count, 1)
+    n = np.maximum(count - 2, 1)
     poly = np.repeat(np.arange(len(count)), n)
     j = _ranges(np.zeros(len(n), np.int64), n)
-    base = start[poly]
-    faces = np.column_stack([index[base], index[base + j + 1], index[base + j + 2]])
+    base, last = start[poly], start[poly] + count[poly] - 1
+    faces = np.column_stack([index[base], index[np.minimum(base + j + 1, last)], index[np.minimum(base + j + 2, last)]])
     return faces, (None if (count == 3).all() else poly)
 
 
@@ -244,7 +250,7 @@ def _load_obj(path: Path):
     if b"\\" in data:  # a line ending in a backslash continues on the next
         data = re.sub(rb"\\[ \t]*\n", b" ", data)
     vlines = re.findall(rb"^[ \t]*v[ \t]([^\r\n#]*)", data, re.M)
-    flines = re.findall(rb"^[ \t]*f[ \t]([^\r\n#]*)", data, re.M)
+    flines = re.findall(rb"^[ \t]*fo?[ \t]([^\r\n#]*)", data, re.M)  # fo: an old spelling of f
     values, start, count = _token_rows(b"\n".join(vlines))
     if not vlines:
         raise InputError(f"{path.name} holds no vertices")
@@ -257,7 +263,7 @@ def _load_obj(path: Path):
     idx, _, count = _token_rows(re.sub(rb"/[^ \t\r\n]*", b"", b"\n".join(flines)), np.int64)
     if (idx < 0).any():  # relative to the vertices defined so far
         where = [np.array([m.start() for m in re.finditer(pattern, data, re.M)])
-                 for pattern in (rb"^[ \t]*v[ \t]", rb"^[ \t]*f[ \t]")]
+                 for pattern in (rb"^[ \t]*v[ \t]", rb"^[ \t]*fo?[ \t]")]
         before = np.repeat(np.searchsorted(where[0], where[1]), count)
         idx = np.where(idx < 0, before + idx, idx - 1)
     else:
