@@ -733,3 +733,42 @@ def test_old_fo_faces_and_a_pipe(tmp_path, capsys):
     assert main(["-q", "decompose", str(tmp_path / "pipe.obj"), "-o", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pipe" in err[0], err
+
+
+def test_gltf_mesh_under_a_deep_node_chain_is_placed_in_time(tmp_path):
+    """A mesh under a chain of 2000 nodes took trimesh's scene graph past two minutes (400 levels: 8 s);
+    a chain this deep is flattened to the mesh's world transform first."""
+    ball, g, blob, ix = _ball_gltf()
+    g.meshes = [_mesh(ix, "pos", "tri")]
+    depth = 2000
+    turn = trimesh.transformations.quaternion_about_axis(np.radians(0.5), [0, 0, 1])  # w, x, y, z
+    g.nodes = [pygltflib.Node(children=[k + 1], translation=[0.01, 0.0, 0.0], rotation=list(turn[[1, 2, 3, 0]]))
+               for k in range(depth)] + [pygltflib.Node(mesh=0, scale=[2.0, 2.0, 2.0])]
+    g.scenes, g.scene = [pygltflib.Scene(nodes=[0])], 0
+    world = np.eye(4)
+    step = trimesh.transformations.translation_matrix([0.01, 0, 0]) @ trimesh.transformations.quaternion_matrix(turn)
+    for _ in range(depth):
+        world = world @ step
+    expect = trimesh.transform_points(2.0 * ball.vertices, world)
+    shape = load(_save_glb(g, blob, tmp_path / "m.glb"))
+    np.testing.assert_allclose(shape.points, expect, atol=1e-5)
+
+
+@pytest.mark.parametrize("first", range(6))
+def test_a_concave_polygon_is_cut_into_triangles_inside_it(tmp_path, first):
+    """A concave polygon was fanned from its first corner: a triangle outside it, facing the other way
+    (an L-shaped cap of area 3 read as 4.5). Its triangles now cover it once, all facing as it does."""
+    L = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], np.float64)
+    L = np.roll(L, -first, axis=0)  # every corner once the fan's root
+    tilt = trimesh.transformations.rotation_matrix(0.7, [1, 1, 0])[:3, :3]
+    p = np.column_stack([L, np.zeros(6)]) @ tilt.T
+    (tmp_path / "m.obj").write_text("".join(f"v {x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in p) + "f 1 2 3 4 5 6\n")
+    from modalparts.readers import read
+
+    points, faces, polygon_of = read(tmp_path / "m.obj")  # six points: too few for a Shape
+    tri = points[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal = tilt[:, 2]
+    assert len(faces) == 4 and np.allclose(cross @ normal, np.abs(cross @ normal))  # none flipped
+    assert np.isclose(0.5 * (cross @ normal).sum(), 3.0)
+    assert np.array_equal(polygon_of, np.zeros(4))

@@ -189,13 +189,15 @@ def _as_index(values: np.ndarray, name: str) -> np.ndarray:
     return idx
 
 
-def _polygons(count: np.ndarray, index: np.ndarray, name: str):
+def _polygons(count: np.ndarray, index: np.ndarray, name: str, points: np.ndarray | None = None):
     """Triangles of polygons given one after another (polygon i: the next
     ``count[i]`` entries of `index`): the fan ``(v0, vj, vj+1)`` of each, in file
     order, and for each triangle its polygon's number (``None`` when every
     polygon is a triangle). A face of one or two vertices is one degenerate
     triangle (its last vertex repeated), so that every face of the file keeps its
-    number and gets its line in faces.seg (one of no vertex: at vertex 0)."""
+    number and gets its line in faces.seg (one of no vertex: at vertex 0). With
+    `points`, a polygon whose fan folds (a concave one, a fan triangle facing
+    against the polygon) is cut into ears instead (:func:`_ears`)."""
     count = np.asarray(count, np.int64)
     start = np.cumsum(count) - count
     if (count < 3).any():
@@ -210,7 +212,47 @@ def _polygons(count: np.ndarray, index: np.ndarray, name: str):
     j = _ranges(np.zeros(len(n), np.int64), n)
     base, last = start[poly], start[poly] + count[poly] - 1
     faces = np.column_stack([index[base], index[np.minimum(base + j + 1, last)], index[np.minimum(base + j + 2, last)]])
+    if points is not None and (count > 3).any() and len(faces) and 0 <= faces.min() and faces.max() < len(points):
+        p = np.asarray(points, np.float64)
+        cross = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
+        normal = np.zeros((len(count), 3))
+        np.add.at(normal, poly, cross)  # the polygon's vector area (Newell's), whatever its shape
+        folded = np.unique(poly[np.einsum("ij,ij->i", cross, normal[poly]) < 0])
+        for k in folded:  # concave polygons only, rare: one ear cutting each
+            rows = np.flatnonzero(poly == k)
+            corners = index[start[k]:start[k] + count[k]]
+            faces[rows] = corners[_ears(p[corners], normal[k])]
     return faces, (None if (count == 3).all() else poly)
+
+
+def _ears(polygon: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Ear clipping of a simple polygon ``(k, 3)`` (its corners in order) seen along `normal`:
+    ``(k - 2, 3)`` corner numbers, each triangle turning as the polygon does. Where no ear is left
+    (a self-crossing polygon), the rest is fanned."""
+    n = normal / max(np.linalg.norm(normal), 1e-300)
+    u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    xy = np.column_stack([polygon @ u, polygon @ np.cross(n, u)])
+    left, out = list(range(len(polygon))), []
+
+    def turn(a, b, c):
+        return (xy[b, 0] - xy[a, 0]) * (xy[c, 1] - xy[a, 1]) - (xy[b, 1] - xy[a, 1]) * (xy[c, 0] - xy[a, 0])
+
+    while len(left) > 3:
+        for m in range(len(left)):
+            a, b, c = left[m - 1], left[m], left[(m + 1) % len(left)]
+            if turn(a, b, c) <= 0:
+                continue  # a reflex corner (or a straight one) is no ear
+            inside = [q for q in left if q not in (a, b, c)
+                      and turn(a, b, q) >= 0 and turn(b, c, q) >= 0 and turn(c, a, q) >= 0]
+            if not inside:
+                out.append((a, b, c))
+                left.pop(m)
+                break
+        else:
+            break
+    out += [(left[0], left[m], left[m + 1]) for m in range(1, len(left) - 1)]
+    return np.array(out, np.int64)
 
 
 def _strips(index: np.ndarray) -> np.ndarray:
@@ -268,7 +310,7 @@ def _load_obj(path: Path):
         idx = np.where(idx < 0, before + idx, idx - 1)
     else:
         idx -= 1
-    return (points, *_polygons(count, idx, path.name))
+    return (points, *_polygons(count, idx, path.name, points))
 
 
 def _load_off(path: Path):
@@ -304,7 +346,7 @@ def _load_off(path: Path):
     n = _as_index(values[fs], path.name)
     if (n < 0).any() or (fc < n + 1).any():
         raise InputError(f"cannot read {path.name}: a face line holds fewer vertex indices than it announces")
-    return (points, *_polygons(n, _as_index(values[_ranges(fs + 1, n)], path.name), path.name))
+    return (points, *_polygons(n, _as_index(values[_ranges(fs + 1, n)], path.name), path.name, points))
 
 
 _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
@@ -450,7 +492,7 @@ def _load_ply(path: Path):
         index, count = els[el][key]
         index = _as_index(np.asarray(index), path.name)
         if el == "face":
-            faces, poly = _polygons(count, index, path.name)
+            faces, poly = _polygons(count, index, path.name, points)
             polygons |= poly is not None
             poly = np.arange(len(faces)) if poly is None else poly
         else:  # the rows of strips, -1 between them as between the strips in a row
@@ -592,6 +634,7 @@ def _gltf_source(path: Path, suffix: str):
                              "(pip install DracoPy)") from None
     moved = _unskin(header)
     rewritten = _as_trimesh_reads(header, lambda: _buffers(header, rest, path))
+    moved = _flattened(header) or moved
     if not (moved or rewritten or data.startswith(_BOM)):  # else rewritten (trimesh refuses a BOM)
         return path, {"resolver": _gltf_resolver(path)}, draco
     text = json.dumps(header).encode()
@@ -900,6 +943,57 @@ def _view_rows(header: dict, buffers: list, view: int, offset: int, count: int, 
         raise ValueError(f"an accessor of bufferView {view} runs past its end")
     raw = np.frombuffer(data, np.uint8, count=(count - 1) * stride + row if count else 0, offset=start)
     return np.lib.stride_tricks.as_strided(raw, (count, row), (stride, 1)).copy().view(dtype).reshape(count, width)
+
+
+#: node chains deeper than this are flattened before trimesh reads them (its scene graph takes
+#: seconds at 400 levels and minutes at 2000)
+_DEEP = 32
+
+
+def _node_matrix(node: dict) -> np.ndarray:
+    """A glTF node's local transform (4, 4): its matrix, or T R S of its translation, rotation
+    (quaternion x, y, z, w) and scale."""
+    if "matrix" in node:
+        return np.asarray(node["matrix"], np.float64).reshape(4, 4).T  # stored column by column
+    x, y, z, w = node.get("rotation", [0.0, 0.0, 0.0, 1.0])
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    m = np.eye(4)
+    m[:3, :3] = r * np.asarray(node.get("scale", [1.0, 1.0, 1.0]), np.float64)
+    m[:3, 3] = node.get("translation", [0.0, 0.0, 0.0])
+    return m
+
+
+def _flattened(header: dict) -> bool:
+    """When the default scene's node tree is deeper than `_DEEP`, every node with a mesh becomes a
+    root node of its own with its world matrix (what the tree gives it); whether it was."""
+    nodes, scenes = header.get("nodes", []), header.get("scenes", [])
+    if not scenes:
+        return False
+    scene = scenes[header.get("scene", 0)]
+    todo = [(i, np.eye(4), 1) for i in scene.get("nodes", []) if isinstance(i, int) and 0 <= i < len(nodes)]
+    placed, deepest, seen = [], 0, set()
+    while todo:  # the tree's nodes, each with its world matrix: the JSON's own units, not geometry
+        i, parent, depth = todo.pop()
+        if i in seen:
+            continue
+        seen.add(i)
+        world = parent @ _node_matrix(nodes[i])
+        deepest = max(deepest, depth)
+        if "mesh" in nodes[i]:
+            placed.append((i, world))
+        todo += [(c, world, depth + 1) for c in nodes[i].get("children", []) if isinstance(c, int)
+                 and 0 <= c < len(nodes)]
+    if deepest <= _DEEP:
+        return False
+    roots = []
+    for i, world in sorted(placed, key=lambda x: x[0]):
+        nodes.append({"name": nodes[i].get("name", str(i)), "mesh": nodes[i]["mesh"],
+                      "matrix": world.T.ravel().tolist()})
+        roots.append(len(nodes) - 1)
+    scene["nodes"] = roots
+    return True
 
 
 def _unskin(header: dict) -> bool:
