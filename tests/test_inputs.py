@@ -772,3 +772,29 @@ def test_a_concave_polygon_is_cut_into_triangles_inside_it(tmp_path, first):
     assert len(faces) == 4 and np.allclose(cross @ normal, np.abs(cross @ normal))  # none flipped
     assert np.isclose(0.5 * (cross @ normal).sum(), 3.0)
     assert np.array_equal(polygon_of, np.zeros(4))
+
+
+@pytest.mark.parametrize("layout", ["plain", "header", "count", "comments", "six", "ragged", "decimal", "commas"])
+def test_text_clouds_read_at_once_as_row_by_row(tmp_path, layout):
+    """A text cloud is parsed at once (row by row, a scan's million rows took seconds); each layout the
+    rows reader knows gives the same points."""
+    from modalparts.readers import _text_bytes, _text_points_at_once, _text_points_by_row
+
+    p = np.random.default_rng(1).normal(size=(40, 3))
+    rows = [f"{x:.6f} {y:.6f} {z:.6f}" for x, y, z in p]
+    if layout == "six":
+        rows = [r + " 0.1 0.2 0.3" for r in rows]
+    if layout == "ragged":
+        rows = [r + (" 7" if k % 2 else "") for k, r in enumerate(rows)]
+    if layout == "decimal":
+        rows = [r.replace(".", ",").replace(" ", ";") for r in rows]
+    if layout == "commas":
+        rows = [r.replace(" ", ", ") for r in rows]
+    if layout == "comments":
+        rows = ["# made by hand", *rows[:20], "// half way", *rows[20:]]
+    head = {"header": ["x y z"], "count": [str(len(p))]}.get(layout, [])
+    (tmp_path / "m.xyz").write_text("\n".join(head + rows) + "\n")
+    fast = _text_points_at_once(_text_bytes(tmp_path / "m.xyz"))
+    assert fast is not None
+    np.testing.assert_array_equal(fast, _text_points_by_row(tmp_path / "m.xyz"))
+    np.testing.assert_allclose(fast, np.round(p, 6))

@@ -122,6 +122,53 @@ def _read(path: Path, suffix: str):
 
 
 def _load_text_points(path: Path) -> np.ndarray:
+    """The first three values of each row of a text cloud (:func:`_fields`); a first row of one
+    value (a .pts count) or of names (``x y z``) is skipped, ``#`` and ``//`` lines are comments.
+    All rows at once (:func:`_token_rows`); row by row only to say what is wrong where."""
+    fast = _text_points_at_once(_text_bytes(path))
+    return fast if fast is not None else _text_points_by_row(path)
+
+
+def _text_points_at_once(data: bytes) -> np.ndarray | None:
+    """:func:`_load_text_points` of a well-formed file's bytes, or None for the row-by-row reader."""
+    body = re.sub(rb"(?m)^[ \t]*(#|//).*$", b"", data) if b"#" in data or b"//" in data else data
+    if b"_" in body:  # float() reads '1_0' as 10: refused row by row
+        return None
+    first = re.search(rb"(?m)^[ \t]*\S.*$", body)
+    if first is None:
+        return None
+    fields = _fields(first.group().decode("utf-8", "replace"))
+    try:
+        [float(v) for v in fields[:3]]
+        header = len(fields) == 1
+    except ValueError:
+        header = True
+    if header:  # a count or column names
+        body = body[:first.start()] + body[first.end():]
+        first = re.search(rb"(?m)^[ \t]*\S.*$", body)
+        if first is None:
+            return None
+    decimal = _decimal_commas(first.group().decode("utf-8", "replace"))
+    if decimal and b"." in body:
+        return None
+    if b"," in body or b";" in body:
+        body = body.replace(b",", b"." if decimal else b" ").replace(b";", b" ")
+    try:  # numpy's own parser when every row has as many values (the fastest), else row lengths
+        table = np.loadtxt(io.BytesIO(body), ndmin=2)
+        return table[:, :3] if table.shape[1] >= 3 else None
+    except ValueError:
+        pass
+    try:
+        values, start, count = _token_rows(body)
+    except ValueError:
+        return None
+    rows = count > 0
+    if (count[rows] < 3).any():
+        return None
+    return values[start[rows][:, None] + np.arange(3)]
+
+
+def _text_points_by_row(path: Path) -> np.ndarray:
     rows, headed = [], False
     with open(path, encoding="utf-8-sig", errors="replace") as fh:  # -sig: a byte-order mark is no text
         for lineno, line in enumerate(fh, 1):
@@ -152,10 +199,14 @@ def _fields(line: str) -> list[str]:
     """The values of a text row of coordinates, separated by blanks, commas or semicolons; where
     they are separated by semicolons or blanks and hold commas but no point ('1,5;2,25;3,0'),
     the commas are decimal commas."""
-    fields = re.split(r"[;\s]+", line.strip())
-    if len(fields) >= 3 and "," in line and "." not in line:
-        return [f.replace(",", ".") for f in fields]
+    if _decimal_commas(line):
+        return [f.replace(",", ".") for f in re.split(r"[;\s]+", line.strip())]
     return line.replace(",", " ").replace(";", " ").split()
+
+
+def _decimal_commas(line: str) -> bool:
+    """Whether a row's commas are decimal commas (see :func:`_fields`)."""
+    return "," in line and "." not in line and len(re.split(r"[;\s]+", line.strip())) >= 3
 
 
 _SPACE = np.zeros(256, bool)
