@@ -124,7 +124,7 @@ def _read(path: Path, suffix: str):
 def _load_text_points(path: Path) -> np.ndarray:
     """The first three values of each row of a text cloud (:func:`_fields`); a first row of one
     value (a .pts count) or of names (``x y z``) is skipped, ``#`` and ``//`` lines are comments.
-    All rows at once (:func:`_token_rows`); row by row only to say what is wrong where."""
+    All rows at once (:func:`_text_points_at_once`); row by row only to say what is wrong where."""
     fast = _text_points_at_once(_text_bytes(path))
     return fast if fast is not None else _text_points_by_row(path)
 
@@ -138,12 +138,7 @@ def _text_points_at_once(data: bytes) -> np.ndarray | None:
     if first is None:
         return None
     fields = _fields(first.group().decode("utf-8", "replace"))
-    try:
-        [float(v) for v in fields[:3]]
-        header = len(fields) == 1
-    except ValueError:
-        header = True
-    if header:  # a count or column names
+    if len(fields) == 1 or not all(_is_number(v) for v in fields[:3]):  # a count or column names
         body = body[:first.start()] + body[first.end():]
         first = re.search(rb"(?m)^[ \t]*\S.*$", body)
         if first is None:
@@ -202,6 +197,14 @@ def _fields(line: str) -> list[str]:
     if _decimal_commas(line):
         return [f.replace(",", ".") for f in re.split(r"[;\s]+", line.strip())]
     return line.replace(",", " ").replace(";", " ").split()
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _decimal_commas(line: str) -> bool:
