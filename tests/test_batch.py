@@ -74,8 +74,11 @@ def test_names_and_inputs(tmp_path):
     (tmp_path / "list.txt").write_text("# a list\nsub/d.obj\n\nmissing.obj\n")
     got = expand_inputs([str(tmp_path / "b.off"), str(tmp_path), str(tmp_path / "**" / "*.obj"),
                          "@" + str(tmp_path / "list.txt")], exclude=tmp_path / "sub")
-    # the folder's files of known formats (list.txt is one: a text point cloud), each once, none under exclude
-    assert [p.name for p in got] == ["b.off", "a.obj", "c.xyz", "list.txt", "missing.obj"]
+    # the folder's files of known formats (list.txt is one: a text point cloud), each once; under exclude only
+    # what is named (sub/d.obj by the list), not what a folder or a pattern finds there
+    assert [p.name for p in got] == ["b.off", "a.obj", "c.xyz", "list.txt", "d.obj", "missing.obj"]
+    got = expand_inputs([str(tmp_path / "**" / "*.obj")], exclude=tmp_path / "sub")
+    assert [p.name for p in got] == ["a.obj"]
 
 
 def test_local_cluster_bad_input_in_index(inputs, tmp_path, capsys):

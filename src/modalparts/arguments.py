@@ -26,6 +26,16 @@ def positive_int(text):
     return v
 
 
+def nonnegative_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
 def positive_float(text):
     try:
         v = float(text)
@@ -63,7 +73,7 @@ def add_decompose_options(p):
     p.add_argument("--max-parts", type=positive_int, default=20, metavar="K",
                    help="largest count of the knee (default 20)")
     p.add_argument("--modes", type=positive_int, default=70, metavar="N", help="eigenmodes used (default 70)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument("--neighborhood", choices=KINDS, default="auto", help="neighbourhood kind (default auto)")
     p.add_argument("--radius", type=positive_float, help="ball radius for --neighborhood radius")
     p.add_argument("--k", type=positive_int, default=10, help="neighbour count for --neighborhood knn")

@@ -71,18 +71,19 @@ def expand_inputs(items, exclude=None) -> list[Path]:
     """The input files named by `items` (files, folders, glob patterns, ``@list.txt`` files of
     such entries, one a line, relative to the list's folder), absolute, in the order given (a
     folder's or pattern's files sorted), each once. A folder gives its files of a known format; a
-    named file that does not exist is kept (its task reports it); files under `exclude` (OUTROOT)
-    are left out."""
+    named file that does not exist is kept (its task reports it); files that a folder or a pattern
+    finds under `exclude` (OUTROOT) are left out, named ones are not."""
     formats = _formats()
     exclude = Path(exclude).resolve() if exclude is not None else None
     found: list[Path] = []
+    named: set[Path] = set()  # given by name, not found in a folder or by a pattern: never left out
 
     def add(entry: str, base: Path) -> None:
         path = base / os.path.expanduser(entry)
         if any(c in entry for c in "*?["):
             matches = sorted(glob.glob(str(path), recursive=True))
-            if not matches:
-                log.warning("no file matches %s", entry)
+            if not matches:  # said once more at the end if no input is left
+                log.info("no file matches %s", entry)
             for m in matches:
                 add_path(Path(m), pattern=True)
         else:
@@ -99,6 +100,8 @@ def expand_inputs(items, exclude=None) -> list[Path]:
             log.info("skipped %s: an output of an earlier result", path)
         elif path.is_file() or not pattern:
             found.append(path)
+            if not pattern:
+                named.add(path.resolve())
 
     for item in items:
         item = str(item)
@@ -116,7 +119,7 @@ def expand_inputs(items, exclude=None) -> list[Path]:
     seen, out = set(), []
     for p in found:
         p = p.resolve()
-        if p in seen or (exclude is not None and p.is_relative_to(exclude)):
+        if p in seen or (exclude is not None and p.is_relative_to(exclude) and p not in named):
             continue
         seen.add(p)
         out.append(p)
@@ -141,6 +144,15 @@ def folder_names(paths) -> list[str]:
     return names
 
 
+def _is_batch(manifest: Path) -> bool:
+    """Whether `manifest` is a batch.json that :func:`batch` wrote."""
+    try:
+        value = json.loads(manifest.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(value, dict) and {"version", "options", "inputs"} <= value.keys()
+
+
 def is_complete(folder) -> bool:
     """A result folder as ``decompose`` leaves it: summary.json (moved in last) present and
     readable, with every file it lists."""
@@ -149,7 +161,12 @@ def is_complete(folder) -> bool:
     except (OSError, ValueError):
         return False
     files = summary.get("files") if isinstance(summary, dict) else None
-    return all((Path(folder) / f).is_file() for f in files or ())
+    if not files or not all(isinstance(f, str) and (Path(folder) / f).is_file() for f in files):
+        return False
+    try:  # a labels.txt cut short since: not complete
+        return (Path(folder) / "labels.txt").read_bytes().count(b"\n") == summary.get("n_points")
+    except OSError:
+        return False
 
 
 # ------------------------------------------------------------------ the task (runs on a worker)
@@ -241,7 +258,7 @@ def run_one(input_path: str, outroot: str, name: str, options: dict, *, preview:
     from threadpoolctl import threadpool_limits
 
     from . import __version__
-    from .outputs import check_result_folder, write_outputs
+    from .outputs import RESULT_FILES, check_result_folder, earlier_result, write_outputs
     from .pipeline import decompose
     from .shape import load
 
@@ -267,8 +284,11 @@ def run_one(input_path: str, outroot: str, name: str, options: dict, *, preview:
             dec = decompose(shape, **options)
             dec.timings["load"] = loaded
             outdir.mkdir(parents=True, exist_ok=True)
-            for stale in outdir.glob(".modalparts-*"):  # a write cut short by a worker's death
+            cut = list(outdir.glob(".modalparts-*"))  # a write cut short by a worker's death: all ours
+            for stale in cut:
                 shutil.rmtree(stale, ignore_errors=True)
+            for file in RESULT_FILES if cut and earlier_result(outdir) is None else ():
+                (outdir / file).unlink(missing_ok=True)
             write_outputs(dec, outdir, preview=preview)
             row = {"parts": int(dec.n_parts)}
     except TaskTimeout:
@@ -480,6 +500,9 @@ def batch(inputs, out, *, client=None, scheduler=None, jobs=None, memory_limit="
     config = json.loads(json.dumps({"version": __version__, "options": options, "preview": bool(preview)},
                                    sort_keys=True, default=str))
     manifest, index = out / MANIFEST, out / INDEX
+    if (manifest.exists() or index.exists()) and not _is_batch(manifest):
+        raise InputError(f"{out} holds {', '.join(p.name for p in (manifest, index) if p.exists())} that no batch "
+                         "of modalparts wrote; choose another output folder")
     before = {}
     if resume and manifest.exists():
         try:
@@ -608,9 +631,12 @@ def _memory(text: str):
     from dask.utils import parse_bytes
 
     try:
-        return parse_bytes(text)
+        size = parse_bytes(text)
     except (ValueError, TypeError):
-        raise argparse.ArgumentTypeError(f"expected a size such as 4GB, 'auto' or 0 (no limit), got {text!r}") from None
+        size = -1
+    if size < 0:
+        raise argparse.ArgumentTypeError(f"expected a size such as 4GB, 'auto' or 0 (no limit), got {text!r}")
+    return size
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

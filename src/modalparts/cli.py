@@ -24,7 +24,7 @@ from .batch import expand_inputs, folder_names
 from .batch import run as run_batch
 from .errors import InputError, ModalPartsError
 from .evaluation import evaluate
-from .outputs import check_result_folder, staged, write_outputs, write_rig_files
+from .outputs import check_result_folder, earlier_result, staged, write_outputs, write_rig_files
 
 log = logging.getLogger("modalparts")
 
@@ -107,12 +107,19 @@ def _run_refine(args) -> int:
     state_path, summary_path = outdir / "modes.npz", outdir / "summary.json"
     if not state_path.exists() or not summary_path.exists():
         raise InputError(f"{outdir} holds no modes.npz and summary.json from 'modalparts decompose'")
+    written = earlier_result(outdir)
+    if written is None:
+        raise InputError(f"{outdir}: its summary.json is no summary of 'modalparts decompose'")
+    check_result_folder(outdir)
     state = load_state(state_path)
+    summary = _json(summary_path)
+    if summary.get("n_points") != len(state["input_points"]):
+        raise InputError(f"{outdir}: modes.npz holds {len(state['input_points'])} vertices, its summary.json "
+                         f"{summary.get('n_points')}: they are not of one result; decompose again")
     point_labels, info = refine_saved_part(state, args.part, n_parts=args.parts)
     labels = point_labels[state["vertex_map"]]
     faces = state["input_faces"]
     n_parts = int(point_labels.max()) + 1
-    summary = json.loads(summary_path.read_text())
     summary["n_parts"] = n_parts
     summary["part_sizes"] = np.bincount(labels, minlength=n_parts).tolist()
     summary.setdefault("refinements", []).append(info)
@@ -127,7 +134,7 @@ def _run_refine(args) -> int:
         write_ply(tmp / "parts.ply", state["input_points"], faces, part_colors(n_parts, touching)[labels])
         write_state(tmp / "modes.npz", {**state, "point_labels": point_labels})
         names += ["parts.ply", "modes.npz"]
-        if (outdir / "skeleton.json").exists():  # the rig follows the new parts
+        if "skeleton.json" in written:  # the rig follows the new parts
             from .pipeline import rig_saved
 
             skin, skel = rig_saved(state, point_labels)
@@ -169,24 +176,47 @@ def _run_pose(args) -> int:
     return 0
 
 
+def _json(path: Path) -> dict:
+    """A result's JSON file as a dict, or an InputError that says it is damaged."""
+    import json
+
+    try:
+        value = json.loads(path.read_bytes())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"cannot read {path}: {type(exc).__name__}; decompose again") from None
+    if not isinstance(value, dict):
+        raise InputError(f"cannot read {path}: not the JSON object a result writes; decompose again")
+    return value
+
+
 def _load_rig(outdir: Path, rotations: list):
     """An earlier result's rig, checked against `rotations` and its own vertices:
     ``(skeleton dict, state, weights (N, J), labels (N,))``."""
-    import json
 
     import numpy as np
 
     from .export.state import load_state
 
-    skel = json.loads((outdir / "skeleton.json").read_text())
-    n_joints = len(skel["joints"])
+    skel = _json(outdir / "skeleton.json")
+    joints = skel.get("joints")
+    if not isinstance(joints, list) or not joints:
+        raise InputError(f"{outdir}: its skeleton.json holds no joints; decompose again")
+    n_joints = len(joints)
     for part, _, _ in rotations:
         if part >= n_joints:
-            raise InputError(f"--rotate names part {part}, but the rig has parts 0..{n_joints - 1}")
+            raise InputError(f"--rotate names joint {part}, but the rig has joints 0..{n_joints - 1}")
     state = load_state(outdir / "modes.npz")
     rest = state["input_points"]
-    weights = np.load(outdir / "weights.npy", allow_pickle=False)
-    labels = np.loadtxt(outdir / "labels.txt", dtype=np.int64, ndmin=1)
+    try:
+        with warnings.catch_warnings():  # an empty labels.txt: said below, not as numpy's warning
+            warnings.simplefilter("ignore")
+            weights = np.load(outdir / "weights.npy", allow_pickle=False)
+            labels = np.loadtxt(outdir / "labels.txt", dtype=np.int64, ndmin=1)
+    except Exception as exc:  # noqa: BLE001 - truncated, random bytes, text: one message
+        raise InputError(f"{outdir}: cannot read its weights.npy or labels.txt ({type(exc).__name__}); "
+                         "decompose again") from None
+    if weights.dtype.kind != "f" or not np.isfinite(weights).all():
+        raise InputError(f"{outdir}: its weights.npy holds no finite weights; decompose again")
     if weights.shape != (len(rest), n_joints) or labels.shape != (len(rest),):
         raise InputError(f"{outdir}: weights.npy {weights.shape} / labels.txt do not match the "
                          f"{len(rest)} vertices and {n_joints} joints; decompose again")
@@ -225,6 +255,8 @@ def _write_pose_files(args, png: Path, glb: Path | None, state, skel, weights, l
             raise InputError(f"cannot write {target}: {option} names a {suffix} file")
         if not target.parent.is_dir():
             raise InputError(f"cannot write {target}: no folder {target.parent}")
+        if target.is_dir():
+            raise InputError(f"cannot write {target}: it is a folder")
     tmps = [_temp_beside(t) for t in targets]
     tmp_png = tmps[0]
     try:

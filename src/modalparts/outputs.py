@@ -43,11 +43,14 @@ def earlier_result(outdir: Path) -> set[str] | None:
 def check_result_folder(outdir: Path, inputs=()) -> None:
     """An InputError, before any work, when writing a result into `outdir` would overwrite a
     file that is not an earlier result's: a file of a result's name in a folder that holds no
-    result of ours, or one of the `inputs` (paths) themselves."""
+    result of ours (nor the staging folder of a write of ours cut short), or one of the `inputs`
+    (paths) themselves."""
     outdir = Path(outdir)
     if not outdir.is_dir():
         return
     ours = earlier_result(outdir) or set()
+    if next(outdir.glob(".modalparts-*"), None) is not None:  # a write of ours cut short: its files are ours
+        ours = set(RESULT_FILES)
     foreign = sorted(n for n in RESULT_FILES if os.path.lexists(outdir / n) and n not in ours)
     if foreign:
         raise InputError(f"{outdir} holds {', '.join(foreign)}, which no earlier result of modalparts wrote; "
@@ -69,11 +72,20 @@ def staged(outdir: Path):
     try:
         yield tmp, names
         stale = (earlier_result(outdir) or set()) - set(names)
-        (outdir / "summary.json").unlink(missing_ok=True)
-        for name in stale:
-            (outdir / name).unlink(missing_ok=True)
-        for name in sorted(names, key=lambda n: n == "summary.json"):  # stable: the others keep their order
-            os.replace(tmp / name, outdir / name)
+        summary, earlier = outdir / "summary.json", tmp / ".earlier-summary.json"
+        if summary.exists():
+            os.replace(summary, earlier)  # kept aside: put back if nothing could be moved
+        files = [n for n in names if n != "summary.json"]
+        for k, name in enumerate(files + ["summary.json"]):
+            if name == "summary.json":
+                for old in stale:
+                    (outdir / old).unlink(missing_ok=True)
+            try:
+                os.replace(tmp / name, outdir / name)
+            except OSError as exc:
+                if k == 0 and earlier.exists():  # nothing moved: the earlier result is whole again
+                    os.replace(earlier, summary)
+                raise InputError(f"cannot write {outdir / name}: {exc.strerror or exc}") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -315,10 +315,15 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
         log.info("modes: computing %d eigenmodes ...", n_modes)
         # the clustering's modes first, the others beside it (docs/DESIGN.md, "The modes in two solves")
         low, rest = lowest_first(H, n_modes, cluster_modes, points=prep.points, rng=rng, backend=backend)
-        return _after_modes(shape, prep, W, ops, low, rest, {**options, "max_parts": max_parts, "count": count},
-                            timings, t_start, seed=seed)
+        dec = _after_modes(shape, prep, W, ops, low, rest, {**options, "max_parts": max_parts, "count": count},
+                           timings, t_start, seed=seed)
     finally:
         limiter.restore_original_limits()
+    if n_parts is not None and dec.n_parts != n_parts:
+        log.warning("%d parts where %d were asked: %s", dec.n_parts, n_parts,
+                    "parts too small to keep joined their neighbours" if dec.n_parts < n_parts
+                    else "the file's separate pieces are a part each at least")
+    return dec
 
 
 def _checked_options(options: dict) -> tuple[int, str]:

@@ -206,7 +206,9 @@ def load(path) -> Shape:
     """
     path = Path(path)
     points, faces, polygon_of = read(path)
-    return Shape(points, faces, name=path.stem, polygon_of=polygon_of, up=up_axis(path))
+    # a file name that is not UTF-8 (its bytes kept as surrogates) would break the titles and the JSON
+    name = path.stem.encode("utf-8", "surrogateescape").decode("utf-8", "replace")
+    return Shape(points, faces, name=name, polygon_of=polygon_of, up=up_axis(path))
 
 
 def mesh_edges(faces: np.ndarray, *, return_counts: bool = False):

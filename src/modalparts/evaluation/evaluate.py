@@ -95,19 +95,37 @@ def read_face_labels(path, n_faces: int | None = None, mesh_name: str = "the mes
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # numpy's "empty input file"
-            values = np.loadtxt(path, dtype=np.float64, ndmin=1)
+            try:  # integers exactly (a float holds them to 2^53 only), else '3.0' as 3
+                values = np.loadtxt(path, dtype=np.int64, ndmin=1)
+            except (ValueError, OverflowError):
+                values = np.loadtxt(path, dtype=np.float64, ndmin=1)
     except (ValueError, UnicodeDecodeError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(f"cannot read {path}: expected one integer label per line ({msg})") from None
     if values.ndim != 1:
         raise InputError(f"cannot read {path}: expected one label per line, found {values.shape[1]} columns")
-    bad = ~np.isfinite(values) | (values != np.round(values))
+    bad = np.zeros(len(values), bool)
+    if values.dtype.kind == "f":  # beyond 2^53 a float is no longer each integer
+        bad = ~np.isfinite(values) | (values != np.round(values)) | (np.abs(values) >= 2.0**53)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"{path}: line {i + 1} holds {values[i]:g}, not an integer label")
     if n_faces is not None and len(values) != n_faces:
         raise InputError(f"{path} has {len(values)} labels, but {mesh_name} has {n_faces} faces")
     return values.astype(np.int64)
+
+
+def _per_triangle(path, shape, mesh_name: str) -> np.ndarray:
+    """:func:`read_face_labels` of a file of one label per triangle of `shape`, or per face of its
+    file (a polygon mesh's faces.seg), given to that face's triangles."""
+    values = read_face_labels(path)
+    n_faces, poly = len(shape.faces), shape.polygon_of
+    if poly is not None and len(values) == int(poly.max()) + 1 != n_faces:
+        return values[poly]
+    if len(values) != n_faces:
+        faces = f"{n_faces} faces" if poly is None else f"{int(poly.max()) + 1} faces ({n_faces} triangles)"
+        raise InputError(f"{path} has {len(values)} labels, but {mesh_name} has {faces}")
+    return values
 
 
 def _natural_key(path: Path):
@@ -165,9 +183,9 @@ def run(args) -> int:
         raise InputError(f"{mesh_path} holds no faces; a .seg file labels the faces of a mesh")
     n_faces = len(shape.faces)
     mesh_name = f"{mesh_path.name}"
-    pred = read_face_labels(args.pred, n_faces, mesh_name)
+    pred = _per_triangle(args.pred, shape, mesh_name)
     files = human_files(args.human)
-    humans = [read_face_labels(f, n_faces, mesh_name) for f in files]
+    humans = [_per_triangle(f, shape, mesh_name) for f in files]
     log.info("scoring %s against %d human segmentation%s of %s (%d faces)", Path(args.pred).name, len(files),
              "" if len(files) == 1 else "s", mesh_name, n_faces)
     scores = evaluate(pred, shape.points, shape.faces, humans, combine=args.cd)

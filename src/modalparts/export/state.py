@@ -80,14 +80,26 @@ def write_state(path, state: dict) -> None:
     )
 
 
+#: what a state holds, each array's number of dimensions
+_FIELDS = {"input_points": 2, "input_faces": 2, "points": 2, "vertex_map": 1, "w_data": 1, "w_indices": 1,
+           "w_indptr": 1, "vectors": 2, "point_labels": 1}
+
+
 def load_state(path) -> dict:
+    """The state :func:`write_state` wrote, checked: an InputError for a file that is damaged, not
+    a state, or whose arrays do not fit together (sizes, indices, labels)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             s = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot read {path}: {exc}") from None
-    n = len(s["points"])
-    s["W"] = sp.csr_matrix((s.pop("w_data"), s.pop("w_indices"), s.pop("w_indptr")), shape=(n, n))
+    except Exception as exc:  # noqa: BLE001 - a truncated zip, random bytes, a pickle: all one message
+        raise InputError(f"cannot read {path}: not a result's state ({type(exc).__name__}); decompose again") \
+            from None
+    try:
+        _check_state(s)
+        n = len(s["points"])
+        s["W"] = sp.csr_matrix((s.pop("w_data"), s.pop("w_indices"), s.pop("w_indptr")), shape=(n, n))
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot read {path}: a damaged state ({exc}); decompose again") from None
     s["vectors"] = s["vectors"].astype(np.float64)
     # files of one piece written before pieces were kept apart: 1-D values, one count
     s["values"], s["articulation"] = np.atleast_2d(s["values"]), np.atleast_2d(s["articulation"])
@@ -102,3 +114,26 @@ def load_state(path) -> dict:
     s.setdefault("polygon_of", None)  # files written before polygons were kept
     s.setdefault("up", None)  # the file's up axis (glTF's +Y), None where the format has none
     return s
+
+
+def _check_state(s: dict) -> None:
+    """A ValueError naming the first array of a state that is missing or does not fit the others."""
+    for key, ndim in _FIELDS.items():
+        if key not in s:
+            raise ValueError(f"no {key}")
+        if s[key].ndim != ndim or s[key].dtype.kind not in "iuf" or not np.isfinite(s[key]).all():
+            raise ValueError(f"{key} is not a finite {ndim}-D array of numbers")
+    n, m = len(s["points"]), len(s["input_points"])
+    ints = ("vertex_map", "point_labels", "input_faces", "w_indices", "w_indptr")
+    if any(s[k].dtype.kind not in "iu" for k in ints):
+        raise ValueError("an index array holds non-integers")
+    if s["vertex_map"].shape != (m,) or (len(s["vertex_map"]) and not 0 <= s["vertex_map"].min() <= s[
+            "vertex_map"].max() < n):
+        raise ValueError("vertex_map does not map the input vertices to the analysis points")
+    if s["point_labels"].shape != (n,) or (n and not 0 <= s["point_labels"].min() <= s["point_labels"].max() < n):
+        raise ValueError("point_labels is not one part per analysis point")
+    f = s["input_faces"]
+    if f.size and (f.shape[1] != 3 or not 0 <= f.min() <= f.max() < m):
+        raise ValueError("input_faces holds indices outside the input vertices")
+    if s["vectors"].shape[0] != 3 * n or s["points"].shape[1:] != (3,):
+        raise ValueError("the modes do not fit the analysis points")

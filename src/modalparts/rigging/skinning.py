@@ -229,6 +229,8 @@ def parse_rotation(text: str) -> tuple[int, np.ndarray, float]:
             axis = np.array([float(v) for v in a.split(",")])
         except ValueError:
             axis = np.zeros(0)
+        if axis.shape == (3,) and np.isfinite(axis).all():
+            axis = axis / max(np.abs(axis).max(), 1e-300)  # 1e200,0,0: its norm would overflow
         if axis.shape != (3,) or not np.isfinite(axis).all() or not np.linalg.norm(axis) > 0:
             raise InputError(f"bad rotation {text!r}: the axis must be x, y, z or three numbers a,b,c not all 0, "
                              f"got {a!r}")
