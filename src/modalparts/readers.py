@@ -272,11 +272,18 @@ def _polygons(count: np.ndarray, index: np.ndarray, name: str, points: np.ndarra
         normal = np.zeros((len(count), 3))
         np.add.at(normal, poly, cross)  # the polygon's vector area (Newell's), whatever its shape
         folded = np.unique(poly[np.einsum("ij,ij->i", cross, normal[poly]) < 0])
-        for k in folded:  # concave polygons only, rare: one ear cutting each
+        large = folded[count[folded] > _EARS_UP_TO]
+        if len(large):
+            log.warning("%s: %d folded polygons of more than %d corners left as fans", name, len(large), _EARS_UP_TO)
+        for k in folded[count[folded] <= _EARS_UP_TO]:  # concave polygons only, rare: one ear cutting each
             rows = np.flatnonzero(poly == k)
             corners = index[start[k]:start[k] + count[k]]
             faces[rows] = corners[_ears(p[corners], normal[k])]
     return faces, (None if (count == 3).all() else poly)
+
+
+#: the most corners a folded polygon is cut into ears for (the cutting takes k^3 steps)
+_EARS_UP_TO = 64
 
 
 def _ears(polygon: np.ndarray, normal: np.ndarray) -> np.ndarray:
