@@ -15,7 +15,7 @@ from pathlib import Path
 from .beside import Beside
 from .errors import InputError
 
-__all__ = ["RESULT_FILES", "check_result_folder", "staged", "write_outputs", "write_rig_files"]
+__all__ = ["RESULT_FILES", "check_result_folder", "earlier_result", "staged", "write_outputs", "write_rig_files"]
 
 log = logging.getLogger("modalparts")
 
