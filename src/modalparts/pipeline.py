@@ -319,6 +319,11 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
                            timings, t_start, seed=seed)
     finally:
         limiter.restore_original_limits()
+    return _count_said(dec, n_parts)
+
+
+def _count_said(dec: Decomposition, n_parts: int | None) -> Decomposition:
+    """`dec`, with a warning when its count is not the `n_parts` asked for."""
     if n_parts is not None and dec.n_parts != n_parts:
         log.warning("%d parts where %d were asked: %s", dec.n_parts, n_parts,
                     "parts too small to keep joined their neighbours" if dec.n_parts < n_parts
