@@ -29,6 +29,7 @@ __all__ = [
     "mesh_edges",
     "vertex_normals",
     "nearest_seed",
+    "least_per_label",
     "spread_sample",
     "prepare",
     "pieces",
@@ -608,6 +609,29 @@ def _cell_keys(cells: np.ndarray) -> np.ndarray:
     return (cells[:, 0] * n[1] + cells[:, 1]) * n[2] + cells[:, 2]
 
 
+def least_per_label(labels: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Per label present in `labels` (-1 ignored), in the order of the labels, the index of its
+    least `values` (of equal values the first; NaN counts last), without sorting: Lloyd asks it
+    every step, the spread sample once per cell size."""
+    idx = np.flatnonzero(labels >= 0)
+    if not len(idx):
+        return idx
+    lab, val = labels[idx], values[idx]
+    J = int(lab.max()) + 1
+    least = np.full(J, np.inf)
+    np.fmin.at(least, lab, val)
+    first = np.full(J, len(idx))
+    hit = np.flatnonzero(val <= least[lab])
+    np.minimum.at(first, lab[hit], hit)
+    present = np.bincount(lab, minlength=J) > 0
+    none = present & (first == len(idx))
+    if none.any():  # a label of NaN values only: its first point
+        start = np.full(J, len(idx))
+        np.minimum.at(start, lab, np.arange(len(idx)))
+        first[none] = start[none]
+    return idx[first[present]]
+
+
 def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
     """Indices of about `target` well-spread points: one per cell of a voxel
     grid in the points' principal frame (the point nearest its cell's centre),
@@ -626,12 +650,8 @@ def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
         cells, key = cells_of(h)
         centre = (cells + 0.5) * h + lo_pt
         d = np.einsum("ij,ij->i", points - centre, points - centre)
-        order = np.argsort(key, kind="stable")  # per cell, the nearest point; of ties the first
-        k, d = key[order], d[order]
-        start = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
-        nearest = np.flatnonzero(d == np.repeat(np.minimum.reduceat(d, start), np.diff(np.r_[start, len(k)])))
-        cell = np.searchsorted(start, nearest, side="right") - 1
-        return np.sort(order[nearest[np.r_[True, cell[1:] != cell[:-1]]]])
+        _, cell = np.unique(key, return_inverse=True)
+        return np.sort(least_per_label(cell.ravel(), d))  # per cell, the nearest point; of ties the first
 
     chosen = None  # the bisection counts occupied cells; only the chosen size picks the points
     for _ in range(40):

@@ -29,7 +29,7 @@ from scipy.sparse import csgraph
 
 from ..analysis.rigid_fit import FitData, _indicator, assigned_errors, fit_parts, fit_sets, local_errors
 from ..errors import InputError, check_int
-from ..shape import nearest_seed, spread_sample
+from ..shape import least_per_label, nearest_seed, spread_sample
 
 __all__ = ["Clustering", "cluster", "lloyd", "choose_count", "connected_assign"]
 
@@ -86,26 +86,8 @@ def part_medians(labels: np.ndarray, values: np.ndarray, n_parts: int) -> np.nda
     return np.array([np.median(values[order[a:b]]) if b > a else np.nan for a, b in pairwise(start)])
 
 
-def best_points(labels: np.ndarray, errors: np.ndarray) -> np.ndarray:
-    """Per part present in `labels` (-1 ignored), in the order of the part ids, the point of least
-    `errors`: the point its part fits best (of equal errors the first; NaN counts last)."""
-    idx = np.flatnonzero(labels >= 0)
-    if not len(idx):
-        return idx
-    lab, err = labels[idx], errors[idx]
-    J = int(lab.max()) + 1
-    least = np.full(J, np.inf)
-    np.fmin.at(least, lab, err)  # a per-part minimum without sorting: Lloyd calls this every step
-    first = np.full(J, len(idx))
-    hit = np.flatnonzero(err <= least[lab])
-    np.minimum.at(first, lab[hit], hit)
-    present = np.bincount(lab, minlength=J) > 0
-    none = present & (first == len(idx))
-    if none.any():  # a part of NaN errors only: its first point
-        start = np.full(J, len(idx))
-        np.minimum.at(start, lab, np.arange(len(idx)))
-        first[none] = start[none]
-    return idx[first[present]]
+#: each part's point of least error, the point the part fits best (-1 ignored; of equal errors the first)
+best_points = least_per_label
 
 
 def _peak(errors: np.ndarray, labels: np.ndarray, counted: np.ndarray, quantile: float):
