@@ -27,6 +27,19 @@ def chain4():
     return p, f, lab, decompose(Shape(p, f), n_parts=4, n_modes=60)
 
 
+@pytest.fixture(scope="session")
+def tube_file(tmp_path_factory):
+    """A 3-segment capsule chain as an OBJ file (read only: a test that changes it copies it)."""
+    import trimesh
+
+    from shapes import capsule_chain
+
+    p, f, _ = capsule_chain(3)
+    path = tmp_path_factory.mktemp("in") / "tube.obj"
+    trimesh.Trimesh(p, f, process=False).export(path)
+    return path
+
+
 def pytest_addoption(parser):
     parser.addoption("--slow", action="store_true", default=False,
                      help="run ten times as many random cases of the fuzzed corpus (tests/test_fuzz.py)")

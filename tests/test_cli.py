@@ -11,14 +11,6 @@ from modalparts.cli import main
 from shapes import capsule_chain
 
 
-@pytest.fixture(scope="module")
-def tube_file(tmp_path_factory):
-    p, f, _ = capsule_chain(3)
-    path = tmp_path_factory.mktemp("in") / "tube.obj"
-    trimesh.Trimesh(p, f, process=False).export(path)
-    return path
-
-
 def test_decompose_writes_every_output(tube_file, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["decompose", str(tube_file), "-o", str(out), "--modes", "30", "--parts", "3"]) == 0

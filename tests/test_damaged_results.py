@@ -18,14 +18,6 @@ FAST = ["--modes", "20", "--max-points", "400"]
 
 
 @pytest.fixture(scope="module")
-def tube_file(tmp_path_factory):
-    p, f, _ = capsule_chain(3)
-    path = tmp_path_factory.mktemp("in") / "tube.obj"
-    trimesh.Trimesh(p, f, process=False).export(path)
-    return path
-
-
-@pytest.fixture(scope="module")
 def result(tube_file, tmp_path_factory):
     """A complete result of the tube, rig included, and one without the rig and the preview."""
     root = tmp_path_factory.mktemp("results")
