@@ -1026,34 +1026,39 @@ def _node_matrix(node: dict) -> np.ndarray:
     return m
 
 
-def _flattened(header: dict) -> bool:
-    """When the default scene's node tree is deeper than `_DEEP`, every node with a mesh becomes a
-    root node of its own with its world matrix (what the tree gives it); whether it was."""
+def _scene_nodes(header: dict) -> list:
+    """The default scene's nodes, each once, as ``(index, world matrix (4, 4), depth)`` (roots at
+    depth 1); empty for a file without scenes. The JSON's own units, not geometry: a loop."""
     nodes, scenes = header.get("nodes", []), header.get("scenes", [])
     if not scenes:
-        return False
-    scene = scenes[header.get("scene", 0)]
-    todo = [(i, np.eye(4), 1) for i in scene.get("nodes", []) if isinstance(i, int) and 0 <= i < len(nodes)]
-    placed, deepest, seen = [], 0, set()
-    while todo:  # the tree's nodes, each with its world matrix: the JSON's own units, not geometry
+        return []
+    todo = [(i, np.eye(4), 1) for i in scenes[header.get("scene", 0)].get("nodes", [])
+            if isinstance(i, int) and 0 <= i < len(nodes)]
+    out, seen = [], set()
+    while todo:
         i, parent, depth = todo.pop()
         if i in seen:
             continue
         seen.add(i)
         world = parent @ _node_matrix(nodes[i])
-        deepest = max(deepest, depth)
-        if "mesh" in nodes[i]:
-            placed.append((i, world))
+        out.append((i, world, depth))
         todo += [(c, world, depth + 1) for c in nodes[i].get("children", []) if isinstance(c, int)
                  and 0 <= c < len(nodes)]
-    if deepest <= _DEEP:
+    return out
+
+
+def _flattened(header: dict) -> bool:
+    """When the default scene's node tree is deeper than `_DEEP`, every node with a mesh becomes a
+    root node of its own with its world matrix (what the tree gives it); whether it was."""
+    walked, nodes = _scene_nodes(header), header.get("nodes", [])
+    if max((depth for _, _, depth in walked), default=0) <= _DEEP:
         return False
     roots = []
-    for i, world in sorted(placed, key=lambda x: x[0]):
+    for i, world, _ in sorted((w for w in walked if "mesh" in nodes[w[0]]), key=lambda w: w[0]):
         nodes.append({"name": nodes[i].get("name", str(i)), "mesh": nodes[i]["mesh"],
                       "matrix": world.T.ravel().tolist()})
         roots.append(len(nodes) - 1)
-    scene["nodes"] = roots
+    header["scenes"][header.get("scene", 0)]["nodes"] = roots
     return True
 
 
@@ -1063,14 +1068,8 @@ def _unskin(header: dict) -> bool:
     nodes = header.get("nodes", [])
     if not any("skin" in n and "mesh" in n for n in nodes) or not header.get("scenes"):
         return False
-    scene = header["scenes"][header.get("scene", 0)]
-    roots = scene.setdefault("nodes", [])
-    seen, todo = set(), list(roots)
-    while todo:  # the nodes of the scene
-        i = todo.pop()
-        if i not in seen:
-            seen.add(i)
-            todo += nodes[i].get("children", [])
+    roots = header["scenes"][header.get("scene", 0)].setdefault("nodes", [])
+    seen = {i for i, _, _ in _scene_nodes(header)}
     moved = [i for i in sorted(seen) if "skin" in nodes[i] and "mesh" in nodes[i]]
     for i in moved:
         node = nodes[i]
