@@ -68,16 +68,20 @@ def add_parser(subparsers):
     return p
 
 
-def read_face_labels(path, n_faces: int | None = None, mesh_name: str = "the mesh") -> np.ndarray:
+def read_face_labels(path, n_faces: int | None = None, mesh_name: str = "the mesh",
+                     polygon_of: np.ndarray | None = None) -> np.ndarray:
     """Read a ``.seg`` file: one integer per line (``3`` or ``3.0``).
 
     Parameters
     ----------
     path : str or Path
     n_faces : int, default=None
-        If given, the number of labels the file must hold.
+        If given, the number of labels the file must hold: one per triangle.
     mesh_name : str, default="the mesh"
         How the error message names the mesh.
+    polygon_of : (n_faces,) int64 or None
+        Each triangle's face of the file (``Shape.polygon_of``): a file of one label per face
+        of the file (a polygon mesh's faces.seg) is read too, each label given to its triangles.
 
     Returns
     -------
@@ -87,7 +91,7 @@ def read_face_labels(path, n_faces: int | None = None, mesh_name: str = "the mes
     ------
     InputError
         The file is missing or unreadable, holds something other than one
-        integer per line, or has not `n_faces` labels.
+        integer per line, or has not `n_faces` labels (nor one per face of the file).
     """
     path = Path(path)
     if not path.is_file():
@@ -110,20 +114,12 @@ def read_face_labels(path, n_faces: int | None = None, mesh_name: str = "the mes
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"{path}: line {i + 1} holds {values[i]:g}, not an integer label")
+    values = values.astype(np.int64)
+    polygons = None if polygon_of is None else int(np.max(polygon_of)) + 1
+    if polygons is not None and len(values) == polygons != n_faces:
+        return values[polygon_of]
     if n_faces is not None and len(values) != n_faces:
-        raise InputError(f"{path} has {len(values)} labels, but {mesh_name} has {n_faces} faces")
-    return values.astype(np.int64)
-
-
-def _per_triangle(path, shape, mesh_name: str) -> np.ndarray:
-    """:func:`read_face_labels` of a file of one label per triangle of `shape`, or per face of its
-    file (a polygon mesh's faces.seg), given to that face's triangles."""
-    values = read_face_labels(path)
-    n_faces, poly = len(shape.faces), shape.polygon_of
-    if poly is not None and len(values) == int(poly.max()) + 1 != n_faces:
-        return values[poly]
-    if len(values) != n_faces:
-        faces = f"{n_faces} faces" if poly is None else f"{int(poly.max()) + 1} faces ({n_faces} triangles)"
+        faces = f"{n_faces} faces" if polygons is None else f"{polygons} faces ({n_faces} triangles)"
         raise InputError(f"{path} has {len(values)} labels, but {mesh_name} has {faces}")
     return values
 
@@ -183,9 +179,9 @@ def run(args) -> int:
         raise InputError(f"{mesh_path} holds no faces; a .seg file labels the faces of a mesh")
     n_faces = len(shape.faces)
     mesh_name = f"{mesh_path.name}"
-    pred = _per_triangle(args.pred, shape, mesh_name)
+    pred = read_face_labels(args.pred, n_faces, mesh_name, shape.polygon_of)
     files = human_files(args.human)
-    humans = [_per_triangle(f, shape, mesh_name) for f in files]
+    humans = [read_face_labels(f, n_faces, mesh_name, shape.polygon_of) for f in files]
     log.info("scoring %s against %d human segmentation%s of %s (%d faces)", Path(args.pred).name, len(files),
              "" if len(files) == 1 else "s", mesh_name, n_faces)
     scores = evaluate(pred, shape.points, shape.faces, humans, combine=args.cd)
