@@ -151,3 +151,27 @@ def test_heat_diffuse_is_the_heat_kernel_of_the_walk():
     out = heat_diffuse(V, A, t)
     assert np.abs(out - ref).max() < 1e-5
     assert np.array_equal(out[:, 0], V[:, 0])  # time 0 leaves a column as it is
+
+
+def test_skin_of_a_subsample_does_not_reach_across_a_gap():
+    """Two sheets 0.1 apart, each its own part along the graph (a paw folded against a chest): an input
+    vertex of the lower sheet whose nearest analysis points are all on the upper one keeps its own
+    point's weights, though that point weights the upper part a little."""
+    import scipy.sparse as sp
+
+    from modalparts.pipeline import _skin
+
+    g = np.stack(np.meshgrid(np.arange(5.0), np.arange(5.0), indexing="ij"), -1).reshape(-1, 2)
+    low, up = np.column_stack([g, np.zeros(25)]), np.column_stack([g, np.full(25, 0.1)])
+    points = np.vstack([low, up])
+    e = np.array([(i, j) for i in range(25) for j in range(i + 1, 25) if np.abs(g[i] - g[j]).sum() == 1])
+    e = np.vstack([e, e + 25])  # no edge between the sheets
+    graph = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(50, 50)).tocsr()
+    graph = graph + graph.T
+    weights = np.zeros((50, 2))
+    weights[:25] = (0.9, 0.1)
+    weights[25:] = (0.0, 1.0)
+    # a vertex just below the upper sheet's point 12, whose own (geodesic) cell is the lower point 12
+    vertex = np.array([[2.0, 2.0, 0.09]])
+    skin = _skin(weights, points, np.array([12]), vertex, True, graph)
+    np.testing.assert_allclose(skin, [[0.9, 0.1]], atol=1e-6)

@@ -126,24 +126,34 @@ def _crease_cut(input_points, input_faces, points, faces, vertex_map, W, subsamp
 
 
 def _skin(weights: np.ndarray, analysis_points: np.ndarray, vertex_map: np.ndarray, input_points: np.ndarray,
-          subsampled: bool) -> np.ndarray:
+          subsampled: bool, graph: sp.spmatrix) -> np.ndarray:
     """Skin weights per input vertex, float32 rows summing to 1: its analysis
     point's weights, or, for a subsampled input, the inverse-distance blend of
-    its 4 nearest analysis points, counting only those whose dominant part the
-    vertex's own point weights too, so the skin stays smooth without reaching
-    across to parts that do not touch it."""
+    that point and those of its 4 nearest analysis points that are its
+    neighbours along the analysis `graph` and whose dominant part it weights
+    too. So the skin stays smooth without reaching across a gap (a paw folded
+    against a chest is near in space, far along the surface) or to parts that
+    do not touch it."""
     if not subsampled or len(analysis_points) < 4:
         out = weights[vertex_map]
     else:
         from scipy.spatial import cKDTree
 
-        d, nn = cKDTree(analysis_points).query(input_points, k=4, workers=-1)
-        w = 1.0 / np.maximum(d, 1e-12 * (np.ptp(input_points, axis=0).max() or 1.0))
-        dom = np.argmax(weights, axis=1)[nn]
-        w = w * (weights[vertex_map[:, None], dom] > 0)
-        w[:, 0] += (w.sum(axis=1) == 0)
-        blend = sp.csr_matrix((w.ravel(), nn.ravel(), np.arange(0, nn.size + 1, 4)), shape=(len(w), len(weights)))
-        out = (blend @ weights) / w.sum(axis=1, keepdims=True)  # sparse: no (N, 4, J) array of a large cloud
+        x = np.asarray(input_points, np.float64)
+        d, nn = cKDTree(analysis_points).query(x, k=4, workers=-1)
+        g = sp.coo_matrix(graph)
+        n = np.int64(len(analysis_points))
+        edges = np.unique(np.concatenate([g.row * n + g.col, g.col * n + g.row, [np.iinfo(np.int64).max]]))
+        key = vertex_map[:, None].astype(np.int64) * n + nn
+        ok = edges[np.searchsorted(edges, key)] == key  # neighbours along the graph (the last key ends the search)
+        ok &= weights[vertex_map[:, None], np.argmax(weights, axis=1)[nn]] > 0
+        # the own point first (the one of the 4 it may be is counted as such), then the others
+        d = np.column_stack([np.linalg.norm(x - analysis_points[vertex_map], axis=1), d])
+        w = 1.0 / np.maximum(d, 1e-12 * (np.ptp(x, axis=0).max() or 1.0))
+        w[:, 1:] *= ok & (nn != vertex_map[:, None])
+        nn = np.column_stack([vertex_map, nn])
+        blend = sp.csr_matrix((w.ravel(), nn.ravel(), np.arange(0, nn.size + 1, 5)), shape=(len(w), len(weights)))
+        out = (blend @ weights) / w.sum(axis=1, keepdims=True)  # sparse: no (N, 5, J) array of a large cloud
     out = out.astype(np.float32, copy=False)
     return out / out.sum(axis=1, keepdims=True)
 
@@ -526,7 +536,7 @@ def _rig_stage(st: _Stage, point_labels: np.ndarray, forms, forms_labels) -> tup
     pw, skel = rig(st.prep.points, st.W, st.modes.vectors, st.a, point_labels, n_fields=st.nc, ops=st.ops,
                    timings=st.timings, forms=forms, data=st.data, thickness=st.crease_cut()["thickness"],
                    lengths=st.lengths)
-    skin = _skin(pw, st.prep.points, st.prep.vertex_map, st.shape.points, st.prep.subsampled)
+    skin = _skin(pw, st.prep.points, st.prep.vertex_map, st.shape.points, st.prep.subsampled, st.W)
     st.timings["rig"] = time.perf_counter() - t
     log.info("rig: weights and %d-joint skeleton in %.2f s", len(skel.parents), st.timings["rig"])
     return skin, skel
@@ -1010,7 +1020,7 @@ def rig_saved(state: dict, point_labels: np.ndarray) -> tuple[np.ndarray, Skelet
                           st["W"], bool(st["subsampled"]))
         pw, skel = rig(st["points"], st["W"], st["vectors"], st["articulation"], local,
                        n_fields=st["cluster_modes"], thickness=cut["thickness"])
-        skins.append(_skin(pw, st["points"], st["vertex_map"], st["input_points"], st["subsampled"]))
+        skins.append(_skin(pw, st["points"], st["vertex_map"], st["input_points"], st["subsampled"], st["W"]))
         skels.append(skel)
         parts.append(glob)
         rows.append(held)
