@@ -1,6 +1,7 @@
 """Can our rig play the artist's animation? (issue 20)
 
     python benchmarks/animation.py [--data ../shared/data] [--markdown PATH] [--models cow cheburashka]
+                                   [--animals horse cat lion]
 
 For the cow (``rigs/cow/poses``) and the cheburashka (``rigs/cheburashka/poses``): the rest mesh decomposed
 with decompose's defaults, with the automatic part count and with ``n_parts`` = the artist's bone count (bones
@@ -27,6 +28,10 @@ perpendicular to the artist bone nearest to a coordinate axis, with every bone b
 the artist's); reported: the relative change of the closed mesh's volume (trimesh) and the relative change of
 edge lengths, mean over the edges with an end that moves (the bent part and the zone where it blends into its
 neighbours) and over all edges, and the share of edges stretched or shrunk by more than 10%.
+
+The animals (``poses/horse``, ``poses/cat``, ``poses/lion``, no artist rig): the first pose decomposed with the
+defaults, every other pose LBS-fitted the same way. These poses were made by deformation transfer, not by
+skinning, so no rig plays them exactly; they show how the rig holds on characters it was not developed on.
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from modalparts.rigging.skinning import (
 )
 
 BEND_DEGREES = 60.0
+ANIMALS = ("horse", "cat", "lion")
 
 
 def pct(x):
@@ -183,8 +189,37 @@ def evaluate(name, shape, W_art, J_art, bones, poses, n_parts):
     return out
 
 
+def animal(name, folder):
+    """Our rig of an animal's first pose (automatic count) LBS-fitted to each of its other poses."""
+    files = sorted(folder.glob("*.obj"), key=lambda f: int(f.stem))
+    rest = np.asarray(trimesh.load(files[0], process=False).vertices, np.float64)
+    diag = float(np.linalg.norm(np.ptp(rest, axis=0)))
+    dec = mp.decompose(mp.load(files[0]), rng=0)
+    Wo = np.asarray(dec.skin_weights, np.float64)
+    rows = [(f.stem, vertex_errors(rest, np.asarray(trimesh.load(f, process=False).vertices, np.float64), Wo, diag))
+            for f in files[1:]]
+    return {"animal": name, "N": len(rest), "K": dec.n_parts, "J": Wo.shape[1], "poses": rows}
+
+
 # ---------------------------------------------------------------------------------------------------------------------
 # report
+
+
+def report_animals(animals):
+    print("### Animals without an artist rig")
+    print()
+    print("The first pose of each set decomposed (automatic count), our rig LBS-fitted to every other pose "
+          "(deformation-transfer poses, not made by skinning: no rig plays them exactly). Error = vertex distance "
+          "/ bounding-box diagonal; mean over the poses of the mean, max over the poses of the max.")
+    print()
+    print("| animal | vertices | parts | joints | LBS fit mean / max | poses with max <= 3% | max per pose |")
+    print("|---|---|---|---|---|---|---|")
+    for a in animals:
+        e = np.array([r[1][:2] for r in a["poses"]])
+        per = ", ".join(f"{stem} {100 * m:.1f}" for (stem, _), m in zip(a["poses"], e[:, 1], strict=True))
+        print(f"| {a['animal']} | {a['N']} | {a['K']} | {a['J']} | {pct(e[:, 0].mean())} / {pct(e[:, 1].max())} "
+              f"| {(e[:, 1] <= 0.03).sum()} of {len(e)} | {per} |")
+    print()
 
 
 def _mm(rows, key):
@@ -197,7 +232,7 @@ def _rms(rows, key):
     return pct(np.sqrt(np.mean([r[key][2] ** 2 for r in rows])))
 
 
-def report(results, notes):
+def report(results, notes, animals=()):
     print("## Animation")
     print()
     print("Every artist pose fitted by our rig and by the artist's (its weights, its bones); error = vertex distance "
@@ -254,6 +289,8 @@ def report(results, notes):
               "the same for both rigs; each rig turns about its own joint. Lower-leg volume: the cones from the "
               "artist's knee over the faces whose vertices all have their largest artist weight on the bent bones.")
         print()
+    if animals:
+        report_animals(animals)
     if notes:
         print("### data notes")
         print()
@@ -267,6 +304,7 @@ def main():
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--markdown", type=Path, default=None, help="also write the report to this Markdown file")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=MODELS)
+    ap.add_argument("--animals", nargs="*", default=list(ANIMALS), choices=ANIMALS)
     args = ap.parse_args()
     notes, results = [], []
     t0 = time.perf_counter()
@@ -278,8 +316,12 @@ def main():
         for n_parts in (None, carry):
             print(f"[{name}] n_parts={n_parts or 'auto'} ...", flush=True)
             results.append(evaluate(name, shape, W, J, bones, poses, n_parts))
+    animals = []
+    for name in args.animals:
+        print(f"[{name}] ...", flush=True)
+        animals.append(animal(name, args.data / "poses" / name))
     notes.append(f"wall time {time.perf_counter() - t0:.0f} s")
-    emit(report, results, notes, args.markdown)
+    emit(lambda r, n: report(r, n, animals), results, notes, args.markdown)
 
 
 if __name__ == "__main__":
