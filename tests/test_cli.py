@@ -387,3 +387,9 @@ def test_result_folders_are_not_inputs(tmp_path):
     assert [p.name for p in got] == ["horse.ply", "extra.ply"]
     with pytest.raises(InputError, match="is a modalparts result folder"):
         expand_inputs([str(result)])
+
+
+def test_no_command_is_one_line(capsys):
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no command given" in err and "decompose" in err

@@ -66,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
                              help="no progress on stderr")
         command.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
                              help="more detail on stderr")
+    parser.commands = tuple(sub.choices)  # for the message when none is given
     return parser
 
 
@@ -483,7 +484,7 @@ def main(argv=None) -> int:
 def _command(parser, args) -> int:
     """`args`' command run: its exit status, errors as one line on stderr."""
     if args.command is None:
-        parser.print_help(sys.stderr)
+        sys.stderr.write(f"modalparts: error: no command given: one of {', '.join(parser.commands)} (see --help)\n")
         return 2
     try:
         if args.command == "evaluate":
