@@ -44,7 +44,7 @@ from modalparts.segmentation.local_modes import part_forms
 sys.path.insert(0, str(Path(__file__).parent))
 from psb import cache_modes, model_ids  # noqa: E402
 
-NAMES = ("crease", "thickness change", "participation", "opposed")
+NAMES = ("crease", "thickness change", "participation", "opposed", "roundness")
 
 
 def vertex_labels(faces: np.ndarray, face_labels: np.ndarray, n: int) -> np.ndarray:

@@ -15,6 +15,7 @@ from modalparts.segmentation.merge import (
     merge_parts,
     merge_tree,
     opposed_faces,
+    union_roundness,
 )
 from modalparts.segmentation.thickness import local_thickness
 from modalparts.shape import mesh_edges
@@ -52,12 +53,13 @@ def halved_chain():
 
 def test_the_probability_falls_with_a_flat_cut_and_an_even_bend():
     # crease 1 (flat), no thickness change, the union bends all along: no boundary
-    assert boundary_probability(np.array([[1.0, 0.0, 0.9, 0.0]]))[0] < 0.2
+    assert boundary_probability(np.array([[1.0, 0.0, 0.9, 0.0, 0.3]]))[0] < 0.2
     # a concave crease and a bend gathered at it: a boundary
-    assert boundary_probability(np.array([[0.3, 0.3, 0.3, 0.0]]))[0] > 0.8
-    x = np.array([[0.5, 0.1, 0.5, 0.0]])
-    # flatter cut: less likely; thicker change: more; a more even bend: less; faces more opposed: less
-    for k, expected in ((0, -1.0), (1, 1.0), (2, -1.0), (3, -1.0)):
+    assert boundary_probability(np.array([[0.3, 0.3, 0.3, 0.0, 0.3]]))[0] > 0.8
+    x = np.array([[0.5, 0.1, 0.5, 0.0, 0.3]])
+    # flatter cut: less likely; thicker change: more; a more even bend: less; faces more opposed: less;
+    # a rounder union: less
+    for k, expected in ((0, -1.0), (1, 1.0), (2, -1.0), (3, -1.0), (4, -1.0)):
         y = x.copy()
         y[0, k] += 0.1
         assert np.sign(boundary_probability(y) - boundary_probability(x))[0] == expected == np.sign(SUPPORT[k])
@@ -123,6 +125,25 @@ def test_opposed_faces_tell_a_plate_s_two_sides_from_a_limb():
     assert opposed_faces(bm, patches, np.array([[0, 1]]))[0] < -0.3
     p, f, seg = capsule_chain(2)  # two segments of a tube, cut at their joint
     assert abs(opposed_faces(_measures(p, f), seg, np.array([[0, 1]]))[0]) < 0.2
+
+
+def test_union_roundness_tells_a_ball_s_halves_from_a_limb_s_segments():
+    """A ball cut into halves reads 1 at any scale and orientation; two segments of a tube
+    and the two faces of a plate read low."""
+    import trimesh
+
+    from shapes import rigid_motion
+
+    sphere = trimesh.creation.icosphere(subdivisions=4)
+    p, f = sphere.vertices, sphere.faces
+    halves = (p[:, 0] > 0.3).astype(np.int64)  # not equal halves: the union is the ball all the same
+    for q in (p, rigid_motion(p, scale=1000.0)):
+        assert union_roundness(_measures(q, f), q, halves, np.array([[0, 1]]))[0] > 0.95
+    p, f, seg = capsule_chain(2)
+    assert union_roundness(_measures(p, f), p, seg, np.array([[0, 1]]))[0] < 0.4
+    plate = sphere.vertices * [1.0, 0.7, 0.12]
+    sides = (plate[:, 2] > 0).astype(np.int64)
+    assert union_roundness(_measures(plate, f), plate, sides, np.array([[0, 1]]))[0] < 0.2
 
 
 def test_the_medoid_is_the_labeling_the_others_agree_with():

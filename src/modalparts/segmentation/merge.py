@@ -3,7 +3,7 @@
 The automatic count. Sec. 5 over-segments the shape into more parts than it
 has (`OVERSEGMENT`), Sec. 6.2 and the crease cuts place every boundary, and
 then adjacent parts are merged, one pair at a time, while some boundary is
-more likely no part boundary than one. Four measures of a boundary between
+more likely no part boundary than one. Five measures of a boundary between
 parts i and j say how likely it is a part boundary; each is free of the
 shape's scale and of its sampling:
 
@@ -19,7 +19,10 @@ shape's scale and of its sampling:
   deformation gathers at a joint;
 - *opposed faces* (:func:`opposed_faces`): near 1 when the two parts are the
   two faces of a flat body (its front and back, which bend apart in its low
-  modes but no one cuts), near 0 for a limb and its body.
+  modes but no one cuts), near 0 for a limb and its body;
+- *roundness* of the union (:func:`union_roundness`): near 1 when the two parts
+  together are a round blob (a head cut into its face and its back), small for
+  an elongated one (a limb and what it bends against).
 
 ``P(boundary) = 1 / (1 + exp(-(w . x + b)))`` with the weights `SUPPORT`,
 fitted by logistic regression on the boundaries of the odd ids of
@@ -42,7 +45,7 @@ from .hierarchy import softest_participation
 from .local_modes import part_forms
 
 __all__ = ["OVERSEGMENT", "OVERSEGMENTS", "SUPPORT", "BoundaryMeasures", "boundary_measures", "boundary_probability",
-           "join_parts", "as_merges", "medoid", "merge_parts", "merge_tree", "opposed_faces"]
+           "join_parts", "as_merges", "medoid", "merge_parts", "merge_tree", "opposed_faces", "union_roundness"]
 
 log = logging.getLogger(__name__)
 
@@ -52,8 +55,8 @@ OVERSEGMENTS = (14, 16, 18)
 #: the smallest of them
 OVERSEGMENT = OVERSEGMENTS[0]
 
-#: (crease, thickness change, participation, opposed) weights and the intercept of P(boundary)
-SUPPORT = (-5.62, 0.77, -8.33, -1.5, 9.91)
+#: (crease, thickness change, participation, opposed, roundness) weights and the intercept of P(boundary)
+SUPPORT = (-5.62, 0.77, -8.33, -1.5, -2.0, 10.61)
 
 
 @dataclass(frozen=True)
@@ -90,7 +93,8 @@ def boundary_measures(points: np.ndarray, edges: np.ndarray, cost: np.ndarray,
 
 
 def boundary_probability(x: np.ndarray, weights=SUPPORT) -> np.ndarray:
-    """P(boundary) of the measures `x` ``(P, 4)`` (crease, thickness change, participation, opposed faces)."""
+    """P(boundary) of the measures `x` ``(P, 5)`` (crease, thickness change, participation, opposed faces,
+    roundness)."""
     w = np.asarray(weights[:-1], np.float64)
     return 1.0 / (1.0 + np.exp(-(np.asarray(x, np.float64) @ w + weights[-1])))
 
@@ -109,9 +113,28 @@ def opposed_faces(bm: BoundaryMeasures, labels: np.ndarray, pairs: np.ndarray) -
     return -np.einsum("ij,ij->i", va[i], va[j]) / np.maximum(area[i] * area[j], 1e-300)
 
 
+def union_roundness(bm: BoundaryMeasures, points: np.ndarray, labels: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """How round the union of parts i and j is, per pair ``(P,)``: ``sqrt(l3 / l1)`` of the
+    area-weighted covariance of its points (eigenvalues ``l1 >= l2 >= l3``). 1 for a ball's
+    surface, near 0 for a long or a flat union: a cut through a round blob bends nothing."""
+    J = int(labels.max()) + 1
+    ok = labels >= 0
+    lab, x, a = labels[ok], points[ok], bm.area[ok]
+    m0 = np.bincount(lab, weights=a, minlength=J)
+    m1 = np.stack([np.bincount(lab, weights=a * x[:, c], minlength=J) for c in range(3)], axis=1)
+    m2 = np.stack([np.bincount(lab, weights=a * x[:, c] * x[:, d], minlength=J) for c in range(3) for d in range(3)],
+                  axis=1).reshape(J, 3, 3)
+    i, j = pairs[:, 0], pairs[:, 1]
+    w = np.maximum(m0[i] + m0[j], 1e-300)
+    mean = (m1[i] + m1[j]) / w[:, None]
+    cov = (m2[i] + m2[j]) / w[:, None, None] - mean[:, :, None] * mean[:, None, :]
+    ev = np.linalg.eigvalsh(cov)
+    return np.sqrt(np.maximum(ev[:, 0], 0.0) / np.maximum(ev[:, 2], 1e-300))
+
+
 def _pair_measures(bm: BoundaryMeasures, labels: np.ndarray, ops, points, U, A, S, cache: dict):
-    """The adjacent pairs ``(P, 2)`` of `labels` and their measures ``(P, 4)``; a
-    pair's measures are kept in `cache` under the two parts' contents."""
+    """The adjacent pairs ``(P, 2)`` of `labels` and their measures ``(P, 5)``; a
+    pair's participation is kept in `cache` under the two parts' contents."""
     e = bm.edges
     J = int(labels.max()) + 1
     a, b = labels[e[:, 0]], labels[e[:, 1]]
@@ -123,8 +146,9 @@ def _pair_measures(bm: BoundaryMeasures, labels: np.ndarray, ops, points, U, A, 
     order = np.argsort(labels, kind="stable")
     start = np.searchsorted(labels[order], np.arange(J + 1))
     median = part_medians(labels, bm.log_thickness, J)
-    x = np.empty((len(pairs), 4))
+    x = np.empty((len(pairs), 5))
     x[:, 3] = opposed_faces(bm, labels, pairs)
+    x[:, 4] = union_roundness(bm, points, labels, pairs)
     for q, (i, j) in enumerate(pairs.tolist()):
         # a part is known by its first point and its size (labels move, contents do not)
         key = (int(order[start[i]]), int(start[i + 1] - start[i]), int(order[start[j]]), int(start[j + 1] - start[j]))
@@ -151,7 +175,7 @@ def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: 
         Merge until this many parts are left; None: while some pair's
         P(boundary) is below 0.5.
     forms : ((J, K, K), (J, K, K)) or None   the parts' reduced matrices, if known
-    weights : (5,) the model of :func:`boundary_probability`
+    weights : (6,) the model of :func:`boundary_probability`
     cache : dict or None   the unions' participations, kept across calls on the same start
 
     Returns
@@ -178,7 +202,7 @@ def merge_parts(ops, points: np.ndarray, U: np.ndarray, labels: np.ndarray, bm: 
             break
         i, j = (int(v) for v in pairs[k])
         log.debug("merge: parts %d and %d (crease %.2f, thickness change %.2f, participation %.2f, "
-                  "opposed %.2f): P %.2f", i, j, *x[k], p[k])
+                  "opposed %.2f, roundness %.2f): P %.2f", i, j, *x[k], p[k])
         merges.append((i, j, float(p[k])))
         labels, A, S = join_parts(labels, A, S, i, j)
     return labels, merges
