@@ -137,7 +137,7 @@ def test_union_roundness_tells_a_ball_s_halves_from_a_limb_s_segments():
     sphere = trimesh.creation.icosphere(subdivisions=4)
     p, f = sphere.vertices, sphere.faces
     halves = (p[:, 0] > 0.3).astype(np.int64)  # not equal halves: the union is the ball all the same
-    for q in (p, rigid_motion(p, scale=1000.0)):
+    for q in (p, rigid_motion(p, scale=1000.0), p + 1e9):  # far from the origin too
         assert union_roundness(_measures(q, f), q, halves, np.array([[0, 1]]))[0] > 0.95
     p, f, seg = capsule_chain(2)
     assert union_roundness(_measures(p, f), p, seg, np.array([[0, 1]]))[0] < 0.4

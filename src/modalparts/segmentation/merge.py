@@ -120,6 +120,7 @@ def union_roundness(bm: BoundaryMeasures, points: np.ndarray, labels: np.ndarray
     J = int(labels.max()) + 1
     ok = labels >= 0
     lab, x, a = labels[ok], points[ok], bm.area[ok]
+    x = x - x.mean(axis=0)  # moments about the shape's centre: no cancellation far from the origin
     m0 = np.bincount(lab, weights=a, minlength=J)
     m1 = np.stack([np.bincount(lab, weights=a * x[:, c], minlength=J) for c in range(3)], axis=1)
     m2 = np.stack([np.bincount(lab, weights=a * x[:, c] * x[:, d], minlength=J) for c in range(3) for d in range(3)],
