@@ -1013,15 +1013,17 @@ _DEEP = 32
 
 def _node_matrix(node: dict) -> np.ndarray:
     """A glTF node's local transform (4, 4): its matrix, or T R S of its translation, rotation
-    (quaternion x, y, z, w) and scale."""
+    (quaternion x, y, z, w, normalized as trimesh reads the shallower trees; a zero one turns
+    nothing) and scale."""
+    from scipy.spatial.transform import Rotation
+
     if "matrix" in node:
         return np.asarray(node["matrix"], np.float64).reshape(4, 4).T  # stored column by column
-    x, y, z, w = node.get("rotation", [0.0, 0.0, 0.0, 1.0])
-    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    q = np.asarray(node.get("rotation", [0.0, 0.0, 0.0, 1.0]), np.float64)
     m = np.eye(4)
-    m[:3, :3] = r * np.asarray(node.get("scale", [1.0, 1.0, 1.0]), np.float64)
+    if np.linalg.norm(q) > 0:
+        m[:3, :3] = Rotation.from_quat(q).as_matrix()
+    m[:3, :3] *= np.asarray(node.get("scale", [1.0, 1.0, 1.0]), np.float64)
     m[:3, 3] = node.get("translation", [0.0, 0.0, 0.0])
     return m
 
