@@ -3,6 +3,7 @@ import pytest
 import trimesh
 
 from modalparts import InputError, Shape, load, prepare
+from modalparts.shape import outward
 
 from shapes import capsule_chain
 
@@ -166,3 +167,24 @@ def test_prepare_after_pieces_is_prepare_alone(tube, dust):
         assert np.array_equal(a, b)
     assert first.notes == alone.notes and any("degenerate" in n for n in first.notes)
     assert not any(s in shape_module._CLEANED for s in shapes)
+
+
+def test_outward_turns_only_the_pieces_that_point_inwards():
+    ball = trimesh.creation.icosphere(2)
+    far = ball.vertices + [5.0, 0.0, 0.0]
+    n = len(ball.vertices)
+    both = Shape(np.vstack([ball.vertices, far]), np.vstack([ball.faces, ball.faces[:, ::-1] + n]), name="two",
+                 up=[0.0, 1.0, 0.0])
+    fixed = outward(both)
+    assert fixed is not both and fixed.name == "two" and np.allclose(fixed.up, [0, 1, 0])
+    assert np.array_equal(fixed.faces[: len(ball.faces)], ball.faces)  # the outward piece as it was
+    assert np.array_equal(fixed.faces[len(ball.faces):], ball.faces + n)
+    assert outward(fixed) is fixed and outward(Shape(ball.vertices)).faces is None
+    # an STL's triangles share no vertex: the pieces are those of the merged duplicates
+    soup = ball.vertices[ball.faces[:, ::-1]].reshape(-1, 3)
+    turned = outward(Shape(soup, np.arange(len(soup)).reshape(-1, 3)))
+    assert trimesh.Trimesh(turned.points, turned.faces, process=True).volume > 0
+    # an open hemisphere, inside out, at any offset
+    cap = ball.faces[ball.vertices[ball.faces].mean(axis=1)[:, 2] > 0]
+    half = outward(Shape(ball.vertices + 1e6, cap[:, ::-1]))
+    assert np.array_equal(half.faces, cap)

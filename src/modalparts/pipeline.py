@@ -36,7 +36,7 @@ from .segmentation.hierarchy import hierarchical_refinement, refine_part, relabe
 from .segmentation.local_modes import part_forms, update_forms
 from .segmentation.merge import OVERSEGMENT, OVERSEGMENTS, as_merges, boundary_measures, medoid, merge_parts, merge_tree
 from .segmentation.thickness import local_thickness
-from .shape import Prepared, Shape, as_shape, mesh_edges, pieces, prepare, vertex_normals
+from .shape import Prepared, Shape, as_shape, mesh_edges, outward, pieces, prepare, vertex_normals
 
 __all__ = ["decompose", "refine_saved_part", "rig", "rig_saved", "face_labels_from_vertices"]
 
@@ -307,6 +307,7 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     shape = as_shape(shape)
     if up is not None:
         shape = dataclasses.replace(shape, up=up)
+    shape = _outward(shape)
     max_parts, count = _checked_options(options)
     groups = pieces(shape) if n_parts is None else [np.arange(len(shape.points))]
     if len(groups) > 1:
@@ -548,6 +549,15 @@ MAX_PIECES = 32
 #: a piece of fewer vertices is one part: too small for the over-segmentation
 #: the merge starts from (14 parts of at least 8 points each)
 SMALL_PIECE = OVERSEGMENT * 8
+
+
+def _outward(shape: Shape) -> Shape:
+    """:func:`modalparts.shape.outward`, logged when it turns faces round."""
+    turned = outward(shape)
+    if turned is not shape:
+        log.info("input: faces that point inwards turned outwards (%d of %d)",
+                 int(np.any(turned.faces != shape.faces, axis=1).sum()), len(shape.faces))
+    return turned
 
 
 def _by_piece(shape, groups: list, options: dict, t_start: float) -> Decomposition:

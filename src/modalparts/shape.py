@@ -33,6 +33,7 @@ __all__ = [
     "spread_sample",
     "prepare",
     "pieces",
+    "outward",
     "MESH_FORMATS",
     "POINT_FORMATS",
 ]
@@ -339,6 +340,36 @@ def pieces(shape: Shape, *, min_component: float = 0.01) -> list[np.ndarray]:
     big = big[np.argsort(-area[big], kind="stable")]
     on_input = comp[merged]
     return [np.flatnonzero(on_input == c) for c in big]
+
+
+def outward(shape: Shape) -> Shape:
+    """`shape` with the faces of each connected piece that encloses a negative volume turned round
+    (each face's vertex order reversed), so that every piece's faces point outwards; `shape` itself
+    when none does, or for a point cloud.
+
+    A file whose faces all point inwards is common (a mirrored export, a flipped scan), and the
+    analysis reads the surface's sides from the face order: its thickness measures the ball inside,
+    its creases tell concave from convex. The volume is signed about each piece's centroid, in the
+    cleaned connectivity (duplicate vertices merged, as :func:`pieces` joins an STL's triangles). A
+    piece whose faces disagree among themselves keeps them as they are."""
+    if shape.faces is None:
+        return shape
+    upoints, merged, faces, _, edges, _ = _cleaned(shape)
+    if faces is None or not len(faces):
+        return shape
+    n_comp, comp = _components(len(upoints), edges)
+    fc = comp[faces[:, 0]]
+    count = np.bincount(comp[faces.ravel()], minlength=n_comp)
+    centre = np.stack([np.bincount(comp[faces.ravel()], upoints[faces.ravel(), c], n_comp) for c in range(3)], 1)
+    tri = upoints[faces] - (centre / np.maximum(count, 1)[:, None])[fc][:, None, :]
+    volume = np.bincount(fc, np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])), n_comp)
+    inward = volume < -1e-9 * shape.diagonal ** 3 * 6
+    if not inward.any():
+        return shape
+    f = shape.faces.copy()
+    turn = inward[comp[merged[f[:, 0]]]]
+    f[turn] = f[turn][:, ::-1]
+    return Shape(shape.points, f, name=shape.name, polygon_of=shape.polygon_of, up=shape.up)
 
 
 def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01) -> Prepared:
