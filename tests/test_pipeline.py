@@ -373,12 +373,15 @@ def test_points_left_without_a_part_take_their_nearest_points():
     assert _labelled(points, np.full(4, -1)).tolist() == [0, 0, 0, 0]
 
 
-def test_faces_that_point_inwards_give_the_parts_of_outward_ones():
+def test_faces_that_point_inwards_or_disagree_give_the_parts_of_outward_ones():
     # the thickness and the creases read the surface's sides from the face order: an inverted file
     # (all faces inwards) got 2 parts where the chain has 4, and other rig joints
     p, f, _ = capsule_chain(4)
     out = decompose(Shape(p, f), rng=0)
-    inv = decompose(Shape(p, f[:, ::-1]), rng=0)
-    assert inv.n_parts == out.n_parts == 4
-    assert np.array_equal(inv.labels, out.labels)
-    np.testing.assert_allclose(inv.skin_weights, out.skin_weights, atol=1e-6)
+    for turned in (np.arange(len(f)), np.flatnonzero(np.random.default_rng(0).random(len(f)) < 0.3)):
+        g = f.copy()
+        g[turned] = g[turned][:, ::-1]  # all faces inwards; 30% of them (4 -> 5 parts before)
+        inv = decompose(Shape(p, g), rng=0)
+        assert inv.n_parts == out.n_parts == 4
+        assert np.array_equal(inv.labels, out.labels)
+        np.testing.assert_allclose(inv.skin_weights, out.skin_weights, atol=1e-6)

@@ -184,6 +184,13 @@ def test_outward_turns_only_the_pieces_that_point_inwards():
     soup = ball.vertices[ball.faces[:, ::-1]].reshape(-1, 3)
     turned = outward(Shape(soup, np.arange(len(soup)).reshape(-1, 3)))
     assert trimesh.Trimesh(turned.points, turned.faces, process=True).volume > 0
+    # faces that disagree with their neighbours: each turned, the piece then outwards
+    rng = np.random.default_rng(0)
+    mixed = ball.faces.copy()
+    some = rng.random(len(mixed)) < 0.3
+    mixed[some] = mixed[some][:, ::-1]
+    assert np.array_equal(outward(Shape(ball.vertices, mixed)).faces, ball.faces)
+    assert np.array_equal(outward(Shape(ball.vertices, mixed[:, ::-1])).faces, ball.faces)
     # an open hemisphere, inside out, at any offset
     cap = ball.faces[ball.vertices[ball.faces].mean(axis=1)[:, 2] > 0]
     half = outward(Shape(ball.vertices + 1e6, cap[:, ::-1]))

@@ -343,33 +343,64 @@ def pieces(shape: Shape, *, min_component: float = 0.01) -> list[np.ndarray]:
 
 
 def outward(shape: Shape) -> Shape:
-    """`shape` with the faces of each connected piece that encloses a negative volume turned round
-    (each face's vertex order reversed), so that every piece's faces point outwards; `shape` itself
-    when none does, or for a point cloud.
+    """`shape` with its faces turned to agree with their neighbours, and those of each connected piece
+    that encloses a negative volume turned round, so that every piece's faces point outwards; `shape`
+    itself when no face needs it, or for a point cloud.
 
-    A file whose faces all point inwards is common (a mirrored export, a flipped scan), and the
-    analysis reads the surface's sides from the face order: its thickness measures the ball inside,
-    its creases tell concave from convex. The volume is signed about each piece's centroid, in the
-    cleaned connectivity (duplicate vertices merged, as :func:`pieces` joins an STL's triangles). A
-    piece whose faces disagree among themselves keeps them as they are."""
+    Files whose faces all point inwards (a mirrored export, a flipped scan) or disagree among
+    themselves (a polygon soup) are common, and the analysis reads the surface's sides from the face
+    order: its thickness measures the ball inside, its creases tell concave from convex. A face is
+    turned round by reversing its vertex order (:func:`_agreeing`). The volume is signed about each
+    piece's centroid, in the cleaned connectivity (duplicate vertices merged, as :func:`pieces` joins
+    an STL's triangles)."""
     if shape.faces is None:
         return shape
     upoints, merged, faces, _, edges, _ = _cleaned(shape)
     if faces is None or not len(faces):
         return shape
-    n_comp, comp = _components(len(upoints), edges)
-    fc = comp[faces[:, 0]]
-    count = np.bincount(comp[faces.ravel()], minlength=n_comp)
-    centre = np.stack([np.bincount(comp[faces.ravel()], upoints[faces.ravel(), c], n_comp) for c in range(3)], 1)
-    tri = upoints[faces] - (centre / np.maximum(count, 1)[:, None])[fc][:, None, :]
-    volume = np.bincount(fc, np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])), n_comp)
-    inward = volume < -1e-9 * shape.diagonal ** 3 * 6
-    if not inward.any():
-        return shape
-    f = shape.faces.copy()
-    turn = inward[comp[merged[f[:, 0]]]]
+    f = merged[shape.faces]
+    turn = _agreeing(f)
     f[turn] = f[turn][:, ::-1]
-    return Shape(shape.points, f, name=shape.name, polygon_of=shape.polygon_of, up=shape.up)
+    n_comp, comp = _components(len(upoints), edges)
+    centre = np.stack([np.bincount(comp, upoints[:, c], n_comp) for c in range(3)], 1)
+    local = upoints - (centre / np.bincount(comp, minlength=n_comp)[:, None])[comp]
+    fc = comp[f[:, 0]]
+    volume = np.bincount(fc, np.einsum("ij,ij->i", local[f[:, 0]], np.cross(local[f[:, 1]], local[f[:, 2]])), n_comp)
+    turn ^= (volume < -6e-9 * shape.diagonal ** 3)[comp[f[:, 0]]]
+    if not turn.any():
+        return shape
+    out = shape.faces.copy()
+    out[turn] = out[turn][:, ::-1]
+    return Shape(shape.points, out, name=shape.name, polygon_of=shape.polygon_of, up=shape.up)
+
+
+def _agreeing(faces: np.ndarray) -> np.ndarray:
+    """Which faces ``(F, 3)`` to turn round so that every two faces sharing an edge (of exactly two
+    faces) run along it in opposite directions: ``(F,)`` bool; in each connected patch the face of
+    the lowest index keeps its order. A face is two nodes (as given, turned round) of a graph whose
+    edges join the nodes of neighbours that agree; the nodes connected to the patch's first face
+    as given are the orientation kept. A patch that cannot agree (a Moebius strip) keeps its faces."""
+    F = len(faces)
+    a, b = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    face = np.repeat(np.arange(F), 3)
+    good = (a != b) & np.repeat((faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
+                                & (faces[:, 0] != faces[:, 2]), 3)
+    key = np.minimum(a, b)[good] * (int(faces.max()) + 1) + np.maximum(a, b)[good]
+    order = np.argsort(key)
+    key, face, forward = key[order], face[good][order], (a < b)[good][order]
+    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    pair = start[np.diff(np.r_[start, len(key)]) == 2]  # edges of exactly two faces
+    f1, f2 = face[pair], face[pair + 1]
+    agree = forward[pair] != forward[pair + 1]
+    if agree.all():
+        return np.zeros(F, bool)
+    src = np.r_[f1, f1 + F]
+    dst = np.r_[np.where(agree, f2, f2 + F), np.where(agree, f2 + F, f2)]
+    g = sp.coo_matrix((np.ones(len(src)), (src, dst)), shape=(2 * F, 2 * F))
+    n, lab = csgraph.connected_components(g, directed=False)
+    first = np.full(n, 2 * F)
+    np.minimum.at(first, lab[:F], np.arange(F))  # each node set's lowest face as given
+    return first[lab[:F]] > first[lab[F:]]
 
 
 def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01) -> Prepared:
