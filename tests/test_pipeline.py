@@ -385,3 +385,18 @@ def test_faces_that_point_inwards_or_disagree_give_the_parts_of_outward_ones():
         assert inv.n_parts == out.n_parts == 4
         assert np.array_equal(inv.labels, out.labels)
         np.testing.assert_allclose(inv.skin_weights, out.skin_weights, atol=1e-6)
+
+
+def test_a_cloud_of_small_blobs_is_over_segmented_one_part_each():
+    # each blob alone is too small for an over-segmentation; the count was 14-18 per blob (24 blobs:
+    # a sweep to 432 parts, 36 s), now one per blob, and a large piece beside them keeps its own
+    rng = np.random.default_rng(2)
+    blobs = [rng.normal(size=(60, 3)) * 0.1 + [3.0 * (k % 8), 3.0 * (k // 8), 0.0] for k in range(24)]
+    dec = decompose(Shape(np.concatenate(blobs)), rigging=False)
+    assert dec.n_parts == 24 and dec.clustering.n_parts == 24
+    assert all(len(np.unique(dec.labels[60 * k:60 * (k + 1)])) == 1 for k in range(24))
+    p, _, _ = capsule_chain(3)
+    dust = np.concatenate(blobs[:3]) + [0.0, 0.0, 10.0]
+    dec = decompose(Shape(np.vstack([p, dust])), rigging=False)
+    assert dec.clustering.n_parts <= max(OVERSEGMENTS) + 3
+    assert all(len(np.unique(dec.labels[len(p) + 60 * k:len(p) + 60 * (k + 1)])) == 1 for k in range(3))

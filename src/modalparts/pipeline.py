@@ -15,6 +15,7 @@ from itertools import pairwise
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse import csgraph
 from threadpoolctl import threadpool_limits
 
 from . import __version__
@@ -471,7 +472,8 @@ def _clustered(prep: Prepared, W, ops, modes, nc: int, lengths, options: dict, t
     a, E = articulation(ops, modes.vectors[:, :nc], values=modes.values[:nc])
     data = fit_data(prep.points, modes.vectors[:, :nc], a)
     rigidity = weighted_rigidity(E, a)
-    cl = cluster(data, rigidity, W, lengths, n_parts=_initial_count(modes, options), max_parts=options["max_parts"],
+    cl = cluster(data, rigidity, W, lengths, n_parts=_initial_count(_graph_pieces(W), options),
+                 max_parts=options["max_parts"],
                  counted=_counted(prep, W))
     timings["clustering"] = timings.get("clustering", 0.0) + time.perf_counter() - t
     log.info("clustering: %d parts in %.2f s", cl.n_parts, time.perf_counter() - t)
@@ -509,23 +511,35 @@ def _counted(prep: Prepared, W: sp.spmatrix) -> np.ndarray | None:
     return ~near
 
 
-def _initial_count(modes, params: dict) -> int | None:
+def _graph_pieces(W: sp.spmatrix) -> tuple[int, int]:
+    """The connected pieces of the analysis graph: ``(large, small)``, those of at least
+    :data:`SMALL_PIECE` points and those of fewer (each one part, as if alone)."""
+    _, comp = csgraph.connected_components(W, directed=False)
+    sizes = np.bincount(comp)
+    large = int((sizes >= SMALL_PIECE).sum())
+    return large, len(sizes) - large
+
+
+def _initial_count(pieces: tuple[int, int], params: dict) -> int | None:
     """The count Sec. 5's sweep goes up to: with ``count="support"`` the largest over-segmentation
     the merge starts from (:func:`_oversegments`, every piece of the file over-segmented as it
-    would be alone) or a smaller `initial_parts` (split later, :func:`_split_start`); else
-    `initial_parts` or `n_parts`."""
+    would be alone, `pieces` those of :func:`_graph_pieces`) or a smaller `initial_parts` (split
+    later, :func:`_split_start`); else `initial_parts` or `n_parts`."""
     if params["count"] == "support":
         k = params.get("initial_parts")
         if params["n_parts"] is not None:  # one start for a given count
-            return k or _oversegment(OVERSEGMENT, int(modes.n_components), params)
-        counts = _oversegments(int(modes.n_components), params)
+            return k or _oversegment(OVERSEGMENT, pieces, params)
+        counts = _oversegments(pieces, params)
         return k if k is not None and k < counts[0] else counts[-1]  # fewer are split (_split_start)
     return params["n_parts"] if params.get("initial_parts") is None else params["initial_parts"]
 
 
-def _oversegment(count: int, n_comp: int, params: dict) -> int:
-    """An over-segmentation's part count: `count` per piece of the Hessian, at least `n_parts`."""
-    return max(count * max(n_comp, 1), params["n_parts"] or 0)
+def _oversegment(count: int, pieces: tuple[int, int], params: dict) -> int:
+    """An over-segmentation's part count: `count` per large piece of the graph and one per small
+    piece (`pieces`, :func:`_graph_pieces`; a cloud of many small blobs is no reason for
+    18 parts each), at least `n_parts`."""
+    large, small = pieces
+    return max(count * large + small, 1, params["n_parts"] or 0)
 
 
 def _rig_stage(st: _Stage, point_labels: np.ndarray, forms, forms_labels) -> tuple[np.ndarray, Skeleton]:
@@ -757,7 +771,7 @@ def _support_parts(st: _Stage, cl, params: dict):
     cut = st.crease_cut()
     cost = edge_capacities(P, cut["normals"], cut["edges"], thickness=cut["thickness"])
     bm = boundary_measures(P, cut["edges"], cost, cut["thickness"], cut["normals"])
-    counts = _oversegments(int(st.modes.n_components), params)
+    counts = _oversegments(_graph_pieces(st.W), params)
     if params.get("initial_parts") is not None and params["n_parts"] is None and cl.n_parts < counts[0]:
         starts = _split_start(st, cl.labels, counts)
     else:
@@ -824,12 +838,12 @@ def _split_start(st: _Stage, labels: np.ndarray, counts) -> list:
     return out
 
 
-def _oversegments(n_comp: int, params: dict) -> list:
+def _oversegments(pieces: tuple[int, int], params: dict) -> list:
     """The counts of the over-segmentations the merge starts from: each of
-    :data:`~modalparts.segmentation.merge.OVERSEGMENTS` times the pieces of the Hessian
+    :data:`~modalparts.segmentation.merge.OVERSEGMENTS` per large piece of the graph
     (:func:`_oversegment`); with `initial_parts` K above the first of them (and no `n_parts`),
     the same spacing from K."""
-    counts = sorted({_oversegment(c, n_comp, params) for c in OVERSEGMENTS})
+    counts = sorted({_oversegment(c, pieces, params) for c in OVERSEGMENTS})
     k = params.get("initial_parts")
     if k is not None and params["n_parts"] is None and k > counts[0]:
         counts = [k + c - counts[0] for c in counts]
