@@ -798,3 +798,16 @@ def test_text_clouds_read_at_once_as_row_by_row(tmp_path, layout):
     assert fast is not None
     np.testing.assert_array_equal(fast, _text_points_by_row(tmp_path / "m.xyz"))
     np.testing.assert_allclose(fast, np.round(p, 6))
+
+
+def test_an_off_whose_counts_are_no_counts_is_said(tmp_path, capsys):
+    # a corrupted header "-5 F 0": every line of the file was read as a point, exit 0
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    body = "".join(f"{x} {y} {z}\n" for x, y, z in ball.vertices)
+    body += "".join(f"3 {a} {b} {c}\n" for a, b, c in ball.faces)
+    for counts, said in ((f"-5 {len(ball.faces)} 0", "are -5 and 80, not counts"),
+                         (f"{len(ball.vertices)}.5 {len(ball.faces)} 0", "are 42.5 and 80, not counts")):
+        (tmp_path / "m.off").write_text(f"OFF\n{counts}\n" + body)
+        assert main(["-q", "decompose", str(tmp_path / "m.off"), "-o", str(tmp_path / "out")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert said in err and len(err.splitlines()) == 1

@@ -187,6 +187,10 @@ def test_a_shape_too_small_to_over_segment_is_one_part():
     ball = trimesh.creation.icosphere(subdivisions=0)
     assert decompose(Shape(ball.vertices, ball.faces)).n_parts == 1
     assert decompose(Shape(ball.vertices)).n_parts == 1
+    # a count you give is no over-segmentation of 14 ("`n_parts`=14 exceeds the 12 points", exit 2)
+    assert decompose(Shape(ball.vertices * [3.0, 1.0, 1.0], ball.faces), n_parts=2).n_parts >= 1
+    with pytest.raises(InputError, match="`n_parts`=13 exceeds the 12 points"):
+        decompose(Shape(ball.vertices, ball.faces), n_parts=13)
 
 
 def test_tiny_pieces_are_labelled_by_their_nearest_point():

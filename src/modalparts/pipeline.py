@@ -317,6 +317,9 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
         # too few points for the over-segmentation the merge starts from: one part, as a small piece
         log.info("input: %d points, fewer than %d: one part", len(shape.points), SMALL_PIECE)
         return decompose(shape, **{**options, "n_parts": 1, "count": "knee"})
+    if n_parts is not None and initial_parts is None and len(shape.points) < SMALL_PIECE and count == "support":
+        # the count you give, swept to directly (the knee's path): no over-segmentation to merge from
+        return decompose(shape, **{**options, "count": "knee"})
     seed = rng if isinstance(rng, (int, np.integer)) else None
     rng = np.random.default_rng(rng)
     timings = {}

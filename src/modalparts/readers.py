@@ -391,7 +391,11 @@ def _load_off(path: Path):
     width = 4 if b"4" in head.group(1) else 3  # 4OFF: homogeneous coordinates
     if len(count) == 0 or count[0] < 2:
         raise InputError(f"cannot read {path.name}: no vertex and face counts after OFF")
-    n_v, n_f = (int(v) for v in values[first[0]:first[0] + 2])
+    n_v, n_f = values[first[0]:first[0] + 2]
+    if not (n_v >= 0 and n_f >= 0 and n_v == int(n_v) and n_f == int(n_f)):
+        raise InputError(f"cannot read {path.name}: the vertex and face counts after OFF are "
+                         f"{n_v:g} and {n_f:g}, not counts")
+    n_v, n_f = int(n_v), int(n_f)
     if len(count) < 1 + n_v + n_f:
         raise InputError(f"cannot read {path.name}: {n_v} vertices and {n_f} faces announced, "
                          f"{len(count) - 1} lines follow")
