@@ -313,13 +313,8 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     groups = pieces(shape) if n_parts is None else [np.arange(len(shape.points))]
     if len(groups) > 1:
         return _by_piece(shape, groups, options, t_start)
-    if n_parts is None and initial_parts is None and len(shape.points) < SMALL_PIECE and count == "support":
-        # too few points for the over-segmentation the merge starts from: one part, as a small piece
-        log.info("input: %d points, fewer than %d: one part", len(shape.points), SMALL_PIECE)
-        return decompose(shape, **{**options, "n_parts": 1, "count": "knee"})
-    if n_parts is not None and initial_parts is None and len(shape.points) < SMALL_PIECE and count == "support":
-        # the count you give, swept to directly (the knee's path): no over-segmentation to merge from
-        return decompose(shape, **{**options, "count": "knee"})
+    if initial_parts is None and len(shape.points) < SMALL_PIECE and count == "support":
+        return _too_small_to_merge(shape, options)
     seed = rng if isinstance(rng, (int, np.integer)) else None
     rng = np.random.default_rng(rng)
     timings = {}
@@ -566,6 +561,15 @@ MAX_PIECES = 32
 #: a piece of fewer vertices is one part: too small for the over-segmentation
 #: the merge starts from (14 parts of at least 8 points each)
 SMALL_PIECE = OVERSEGMENT * 8
+
+
+def _too_small_to_merge(shape: Shape, options: dict) -> Decomposition:
+    """:func:`decompose` of a shape of too few points for the over-segmentation the merge starts
+    from: one part, as a small piece, or the count given, swept to directly (the knee's path)."""
+    if options["n_parts"] is None:
+        log.info("input: %d points, fewer than %d: one part", len(shape.points), SMALL_PIECE)
+        return decompose(shape, **{**options, "n_parts": 1, "count": "knee"})
+    return decompose(shape, **{**options, "count": "knee"})
 
 
 def _outward(shape: Shape) -> Shape:
