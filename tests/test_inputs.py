@@ -693,6 +693,18 @@ def test_text_points_with_decimal_commas(tmp_path, row):
         load(tmp_path / "u.xyz")
 
 
+@pytest.mark.parametrize("first", ["grouped", "plain"])
+def test_text_points_with_thousands_separators(tmp_path, first):
+    """'5,377.191 4,867.895 640.423' (millimetres from a spreadsheet) was read as 5, 377.191, 4: a wrong
+    cloud without a word. Blanks between numbers whose commas group thousands: the commas are dropped,
+    also where only a later row groups them."""
+    p = np.random.default_rng(0).normal(size=(50, 3)) * 3000
+    p[0] = [1.5, -2.25, 3.0] if first == "plain" else p[0]
+    (tmp_path / "m.xyz").write_text("".join("{:,.3f} {:,.3f} {:,.3f}\n".format(*q) for q in p))
+    assert "," in (tmp_path / "m.xyz").read_text()
+    np.testing.assert_allclose(load(tmp_path / "m.xyz").points, np.round(p, 3))
+
+
 @pytest.mark.parametrize("short", [0, 1, 2])
 def test_faces_of_fewer_than_three_vertices_keep_their_line_in_faces_seg(tmp_path, short):
     """A face of two vertices (or one, or none) was left out, so faces.seg had one line fewer than the

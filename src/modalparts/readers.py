@@ -146,8 +146,11 @@ def _text_points_at_once(data: bytes) -> np.ndarray | None:
     decimal = _decimal_commas(first.group().decode("utf-8", "replace"))
     if decimal and b"." in body:
         return None
+    grouped = _thousands(first.group().decode("utf-8", "replace"))
+    if not grouped and b"," in body and re.search(rb"(?m)(^|\s)[-+]?\d{1,3}(,\d{3})+\.\d*(\s|$)", body):
+        return None  # some later row groups thousands: row by row (:func:`_fields`)
     if b"," in body or b";" in body:
-        body = body.replace(b",", b"." if decimal else b" ").replace(b";", b" ")
+        body = body.replace(b",", b"." if decimal else b"" if grouped else b" ").replace(b";", b" ")
     try:  # numpy's own parser when every row has as many values (the fastest), else row lengths
         table = np.loadtxt(io.BytesIO(body), ndmin=2)
         return table[:, :3] if table.shape[1] >= 3 else None
@@ -193,9 +196,12 @@ def _text_points_by_row(path: Path) -> np.ndarray:
 def _fields(line: str) -> list[str]:
     """The values of a text row of coordinates, separated by blanks, commas or semicolons; where
     they are separated by semicolons or blanks and hold commas but no point ('1,5;2,25;3,0'),
-    the commas are decimal commas."""
+    the commas are decimal commas; where blanks separate numbers whose commas group thousands
+    ('1,234.5 -2,345.25 10.0', a spreadsheet's export), the commas are dropped."""
     if _decimal_commas(line):
         return [f.replace(",", ".") for f in re.split(r"[;\s]+", line.strip())]
+    if _thousands(line):
+        return line.replace(",", "").split()
     return line.replace(",", " ").replace(";", " ").split()
 
 
@@ -210,6 +216,18 @@ def _is_number(text: str) -> bool:
 def _decimal_commas(line: str) -> bool:
     """Whether a row's commas are decimal commas (see :func:`_fields`)."""
     return "," in line and "." not in line and len(re.split(r"[;\s]+", line.strip())) >= 3
+
+
+_GROUPED = re.compile(r"[-+]?\d{1,3}(,\d{3})+(\.\d*)?([eE][-+]?\d+)?")
+
+
+def _thousands(line: str) -> bool:
+    """Whether a row's commas group thousands (see :func:`_fields`): a point in the row, and at least
+    three blank-separated values, each a number, some with commas between groups of three digits."""
+    fields = line.split()
+    return ("," in line and "." in line and len(fields) >= 3
+            and all(_GROUPED.fullmatch(f) or ("," not in f and _is_number(f)) for f in fields)
+            and any("," in f for f in fields))
 
 
 _SPACE = np.zeros(256, bool)
