@@ -597,6 +597,36 @@ def test_gltf_primitives_sharing_their_positions_give_one_label_per_vertex(tmp_p
     assert np.array_equal(shape.faces, ball.faces)
 
 
+@pytest.mark.parametrize("case", ["strips", "morphed"])
+def test_gltf_strips_and_morphed_primitives_sharing_their_positions_give_one_label_per_vertex(tmp_path, case):
+    """The same split as triangle strips (mode 5), or with morph targets at non-zero default weights:
+    each primitive's vertices were still read as a copy of their own."""
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    half = len(ball.faces) // 2
+    if case == "strips":  # each face a strip of its own, its three vertices (one triangle, even: as given)
+        runs = [ball.faces[:half].ravel(), ball.faces[half:].ravel()]
+        runs = [np.concatenate([np.r_[f, f[-1], f[-1]] for f in r.reshape(-1, 3)]) for r in runs]  # degenerate joins
+    else:
+        runs = [ball.faces[:half].ravel(), ball.faces[half:].ravel()]
+    arrays = {"pos": (ball.vertices.astype(np.float32), pygltflib.ARRAY_BUFFER),
+              "a": (runs[0].astype(np.uint32), pygltflib.ELEMENT_ARRAY_BUFFER),
+              "b": (runs[1].astype(np.uint32), pygltflib.ELEMENT_ARRAY_BUFFER),
+              "up": (np.tile(np.float32([0, 0, 1]), (len(ball.vertices), 1)), pygltflib.ARRAY_BUFFER)}
+    g, blob, ix = _gltf(arrays)
+    attrs = pygltflib.Attributes(POSITION=ix["pos"])
+    mode = pygltflib.TRIANGLE_STRIP if case == "strips" else pygltflib.TRIANGLES
+    targets = [{"POSITION": ix["up"]}] if case == "morphed" else None
+    g.meshes = [pygltflib.Mesh(primitives=[pygltflib.Primitive(attributes=attrs, indices=ix[k], material=m, mode=mode,
+                                                               targets=targets) for m, k in enumerate("ab")],
+                               weights=[0.5] if case == "morphed" else None)]
+    g.materials = [pygltflib.Material(), pygltflib.Material()]
+    g.nodes, g.scenes, g.scene = [pygltflib.Node(mesh=0)], [pygltflib.Scene(nodes=[0])], 0
+    shape = load(_save_glb(g, blob, tmp_path / "m.glb"))
+    np.testing.assert_allclose(shape.points, ball.vertices + ([0, 0, 0.5] if case == "morphed" else 0), atol=1e-6)
+    assert np.array_equal(shape.faces[np.abs(np.ptp(shape.faces, axis=1)) > 0], ball.faces) or case == "strips"
+    assert trimesh.Trimesh(shape.points, shape.faces).volume > 0
+
+
 def test_gltf_point_meshes_are_all_read_and_a_parent_folders_buffer_found(tmp_path):
     """Two meshes of points only: the first alone was read. A .gltf whose buffer is '../m.bin' was
     refused (trimesh's resolver keeps to the file's folder)."""

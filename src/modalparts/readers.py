@@ -810,7 +810,7 @@ def _accessor(header: dict, index) -> dict:
 #: glTF's accessor component types and element widths
 _COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 _WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
-_FAN = 6
+_FAN, _STRIP = 6, 5
 
 
 class _Appended:
@@ -819,7 +819,7 @@ class _Appended:
 
     def __init__(self, header: dict, buffers):
         self.header, self._buffers, self._data, self.blob = header, buffers, None, bytearray()
-        self.buffer = None
+        self.buffer, self._made = None, {}
 
     @property
     def data(self) -> list:
@@ -839,12 +839,17 @@ class _Appended:
         self.blob.extend(array.tobytes())
         accessor = {k: v for k, v in like.items() if k not in ("sparse", "byteOffset", "bufferView", "normalized")}
         h["accessors"].append({**accessor, "bufferView": len(views) - 1, "count": len(array)})
+        self._made[len(h["accessors"]) - 1] = array
         return len(h["accessors"]) - 1
+
+    def array(self, index: int) -> np.ndarray:
+        """Accessor `index`'s values, those of an accessor made here as they were given."""
+        return self._made[index] if index in self._made else _accessor_array(self.header, self.data, index)
 
     def floats(self, index: int) -> np.ndarray:
         """Accessor `index` as float32 values (normalized integers mapped to [-1, 1] or [0, 1])."""
         a = self.header["accessors"][index]
-        x = _accessor_array(self.header, self.data, index)
+        x = self.array(index)
         if a.get("normalized") and x.dtype.kind in "iu":
             top = float(np.iinfo(x.dtype).max)
             return np.maximum(x / top, -1.0).astype(np.float32)
@@ -899,13 +904,19 @@ def _dense(header: dict, new: _Appended) -> None:
             if idx not in dense:
                 dense[idx] = new.plain(_accessor_array(header, new.data, idx), header["accessors"][idx])
             prim["indices"] = dense[idx]
-        if prim.get("mode") == _FAN:
+        if prim.get("mode") in (_FAN, _STRIP):
             if "indices" in prim:
-                fan = _accessor_array(header, new.data, prim["indices"]).ravel().astype(np.uint32)
+                run = _accessor_array(header, new.data, prim["indices"]).ravel().astype(np.uint32)
             else:
-                fan = np.arange(_accessor(header, _position(prim)).get("count", 0), dtype=np.uint32)
-            tri = np.column_stack([np.full(max(len(fan) - 2, 0), fan[:1]), fan[1:-1], fan[2:]]).ravel()
-            prim["indices"] = new.plain(tri, {"componentType": 5125, "type": "SCALAR"})
+                run = np.arange(_accessor(header, _position(prim)).get("count", 0), dtype=np.uint32)
+            k = max(len(run) - 2, 0)
+            if prim["mode"] == _FAN:
+                tri = np.column_stack([np.full(k, run[:1]), run[1:-1], run[2:]])
+            else:  # a strip's every other triangle runs the other way round
+                odd = np.arange(k) % 2 == 1
+                tri = np.column_stack([np.where(odd, run[1:k + 1], run[:k]), np.where(odd, run[:k], run[1:k + 1]),
+                                       run[2:k + 2]])
+            prim["indices"] = new.plain(tri.ravel(), {"componentType": 5125, "type": "SCALAR"})
             prim["mode"] = 4
 
 
@@ -923,15 +934,19 @@ def _morphed(header: dict, new: _Appended) -> None:
         w = np.asarray(mesh.get("weights", []), np.float64)
         if not w.size or not w.any():
             continue
+        done: dict = {}  # primitives that share their positions and targets share the morphed ones
         for prim in mesh.get("primitives", []):
             targets, pos = prim.get("targets", []), _position(prim)
             if not targets or pos is None:
                 continue
-            p = new.floats(pos).astype(np.float64)
-            for weight, target in zip(w, targets, strict=False):
-                if weight and target.get("POSITION") is not None:
-                    p += weight * new.floats(target["POSITION"])
-            prim["attributes"]["POSITION"] = new.positions(p, header["accessors"][pos])
+            key = (pos, tuple(t.get("POSITION") for t in targets))
+            if key not in done:
+                p = new.floats(pos).astype(np.float64)
+                for weight, target in zip(w, targets, strict=False):
+                    if weight and target.get("POSITION") is not None:
+                        p += weight * new.floats(target["POSITION"])
+                done[key] = new.positions(p, header["accessors"][pos])
+            prim["attributes"]["POSITION"] = done[key]
             prim.pop("targets")
         mesh.pop("weights")
 
@@ -950,7 +965,7 @@ def _merged_primitives(header: dict, new: _Appended) -> None:
             if len(ks) < 2:
                 continue
             n = _accessor(header, pos).get("count", 0)
-            tri = [(_accessor_array(header, new.data, prims[k]["indices"]).ravel() if "indices" in prims[k]
+            tri = [(new.array(prims[k]["indices"]).ravel() if "indices" in prims[k]
                     else np.arange(n)).astype(np.uint32) for k in ks]
             prims[ks[0]]["indices"] = new.plain(np.concatenate(tri), {"componentType": 5125, "type": "SCALAR"})
             drop.update(ks[1:])
