@@ -848,7 +848,8 @@ def test_an_off_whose_counts_are_no_counts_is_said(tmp_path, capsys):
     body = "".join(f"{x} {y} {z}\n" for x, y, z in ball.vertices)
     body += "".join(f"3 {a} {b} {c}\n" for a, b, c in ball.faces)
     for counts, said in ((f"-5 {len(ball.faces)} 0", "are -5 and 80, not counts"),
-                         (f"{len(ball.vertices)}.5 {len(ball.faces)} 0", "are 42.5 and 80, not counts")):
+                         (f"{len(ball.vertices)}.5 {len(ball.faces)} 0", "are 42.5 and 80, not counts"),
+                         (f"inf {len(ball.faces)} 0", "are inf and 80, not counts")):
         (tmp_path / "m.off").write_text(f"OFF\n{counts}\n" + body)
         assert main(["-q", "decompose", str(tmp_path / "m.off"), "-o", str(tmp_path / "out")]) == 2
         err = capsys.readouterr().err.strip()

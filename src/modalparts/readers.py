@@ -410,7 +410,7 @@ def _load_off(path: Path):
     if len(count) == 0 or count[0] < 2:
         raise InputError(f"cannot read {path.name}: no vertex and face counts after OFF")
     n_v, n_f = values[first[0]:first[0] + 2]
-    if not (n_v >= 0 and n_f >= 0 and n_v == int(n_v) and n_f == int(n_f)):
+    if not (np.isfinite([n_v, n_f]).all() and min(n_v, n_f) >= 0 and n_v == int(n_v) and n_f == int(n_f)):
         raise InputError(f"cannot read {path.name}: the vertex and face counts after OFF are "
                          f"{n_v:g} and {n_f:g}, not counts")
     n_v, n_f = int(n_v), int(n_f)
@@ -906,7 +906,7 @@ def _dense(header: dict, new: _Appended) -> None:
             prim["indices"] = dense[idx]
         if prim.get("mode") in (_FAN, _STRIP):
             if "indices" in prim:
-                run = _accessor_array(header, new.data, prim["indices"]).ravel().astype(np.uint32)
+                run = new.array(prim["indices"]).ravel().astype(np.uint32)  # sparse ones made plain above
             else:
                 run = np.arange(_accessor(header, _position(prim)).get("count", 0), dtype=np.uint32)
             k = max(len(run) - 2, 0)
