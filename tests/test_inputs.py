@@ -718,6 +718,9 @@ def test_text_points_with_decimal_commas(tmp_path, row):
     np.testing.assert_allclose(load(tmp_path / "m.xyz").points, np.round(p, 4))
     (tmp_path / "n.xyz").write_text("".join("{:.0f},{:.0f},{:.0f}\n".format(*q) for q in p))  # commas between
     np.testing.assert_allclose(load(tmp_path / "n.xyz").points, np.round(p))
+    # a first row without a comma ("0;0;0", the origin) decided nothing: the commas after were separators
+    (tmp_path / "o.xyz").write_text(row.format(0, 0, 0).replace(".0000", "") + "\n" + (tmp_path / "m.xyz").read_text())
+    np.testing.assert_allclose(load(tmp_path / "o.xyz").points, np.vstack([[0, 0, 0], np.round(p, 4)]))
     (tmp_path / "u.xyz").write_text("1 2 3\n1_0 2 3\n4 5 6\n")  # float() reads '1_0' as 10
     with pytest.raises(InputError, match="line 2: not a number"):
         load(tmp_path / "u.xyz")

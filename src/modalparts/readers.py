@@ -143,10 +143,12 @@ def _text_points_at_once(data: bytes) -> np.ndarray | None:
         first = re.search(rb"(?m)^[ \t]*\S.*$", body)
         if first is None:
             return None
-    decimal = _decimal_commas(first.group().decode("utf-8", "replace"))
+    comma = re.search(rb"(?m)^[^\n]*,[^\n]*$", body[first.start():])  # the first row with a comma decides
+    row = (comma or first).group().decode("utf-8", "replace")
+    decimal = _decimal_commas(row)
     if decimal and b"." in body:
         return None
-    grouped = _thousands(first.group().decode("utf-8", "replace"))
+    grouped = _thousands(row)
     if not grouped and b"," in body and re.search(rb"(?m)(^|\s)[-+]?\d{1,3}(,\d{3})+\.\d*(\s|$)", body):
         return None  # some later row groups thousands: row by row (:func:`_fields`)
     if b"," in body or b";" in body:
