@@ -366,7 +366,7 @@ def outward(shape: Shape) -> Shape:
     local = upoints - (centre / np.bincount(comp, minlength=n_comp)[:, None])[comp]
     fc = comp[f[:, 0]]
     volume = np.bincount(fc, np.einsum("ij,ij->i", local[f[:, 0]], np.cross(local[f[:, 1]], local[f[:, 2]])), n_comp)
-    turn ^= (volume < -6e-9 * shape.diagonal ** 3)[comp[f[:, 0]]]
+    turn ^= (volume < -6e-9 * shape.diagonal ** 3)[fc]
     if not turn.any():
         return shape
     out = shape.faces.copy()
