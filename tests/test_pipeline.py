@@ -145,8 +145,10 @@ def test_disconnected_pieces_get_their_own_parts():
     p = np.vstack([p1, p2 + [0.0, 6.0, 0.0]])
     f = np.vstack([f1, f2 + len(p1)])
     truth = np.concatenate([l1, l2 + 2])
+    # a count given is shared by area, each piece analysed alone (in one analysis, with 6 zero modes
+    # per piece, 40 pieces did not end)
     dec = decompose(Shape(p, f), n_parts=5)
-    assert dec.modes.n_components == 2 and dec.modes.nullity == 12
+    assert dec.n_parts == 5 and [d.n_parts for d in dec.pieces] == [3, 2]
     assert agreement(dec.labels, truth) >= 0.95
     # with the automatic count, each piece gets the parts, weights and bones it gets alone
     auto = decompose(Shape(p, f))
@@ -165,6 +167,22 @@ def test_disconnected_pieces_get_their_own_parts():
         assert np.array_equal(sk.part_of[joints], ids[alone.skeleton.part_of])
     second_root = len(auto.pieces[0].skeleton.parents) + auto.pieces[1].skeleton.root
     assert sk.roots == (auto.pieces[0].skeleton.root, second_root)  # each piece its own root, no bone between
+
+
+def test_a_cloud_of_separate_objects_gets_per_object_the_parts_it_gets_alone():
+    # the pieces of a cloud's graph were one analysis, each piece's rigid motions zero modes of it:
+    # 30 blobs of 150 points did not end in 120 s, and the pieces changed each other's parts
+    p1, _, _ = capsule_chain(2)
+    p2, _, _ = capsule_chain(3)
+    p = np.vstack([p1, p2 + [0.0, 6.0, 0.0]])
+    dec = decompose(Shape(p), rigging=False)
+    assert len(dec.pieces) == 2 and dec.n_parts == sum(d.n_parts for d in dec.pieces)
+    for piece in (slice(0, len(p1)), slice(len(p1), None)):
+        alone = decompose(Shape(p[piece]), rigging=False)
+        ids = np.unique(dec.labels[piece])
+        assert np.array_equal(np.searchsorted(ids, dec.labels[piece]), alone.labels)
+    given = decompose(Shape(p), n_parts=5, rigging=False)
+    assert given.n_parts == 5 and [d.n_parts for d in given.pieces] == [3, 2]
 
 
 def test_small_separate_pieces_are_one_part_each():

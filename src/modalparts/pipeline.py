@@ -37,7 +37,7 @@ from .segmentation.hierarchy import hierarchical_refinement, refine_part, relabe
 from .segmentation.local_modes import part_forms, update_forms
 from .segmentation.merge import OVERSEGMENT, OVERSEGMENTS, as_merges, boundary_measures, medoid, merge_parts, merge_tree
 from .segmentation.thickness import local_thickness
-from .shape import Prepared, Shape, as_shape, mesh_edges, outward, pieces, prepare, vertex_normals
+from .shape import MIN_POINTS, Prepared, Shape, as_shape, mesh_edges, outward, pieces, prepare, vertex_normals
 
 __all__ = ["decompose", "refine_saved_part", "rig", "rig_saved", "face_labels_from_vertices"]
 
@@ -310,7 +310,7 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
         shape = dataclasses.replace(shape, up=up)
     shape = _outward(shape)
     max_parts, count = _checked_options(options)
-    groups = pieces(shape) if n_parts is None else [np.arange(len(shape.points))]
+    groups = pieces(shape)
     if len(groups) > 1:
         return _by_piece(shape, groups, options, t_start)
     if initial_parts is None and len(shape.points) < SMALL_PIECE and count == "support":
@@ -322,6 +322,9 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
         prep, W, ops, H = _hessian_stage(shape, options, timings)
+        groups = _cloud_pieces(prep, W) if shape.faces is None else None
+        if groups is not None:
+            return _by_piece(shape, groups, options, t_start)
         log.info("modes: computing %d eigenmodes ...", n_modes)
         # the clustering's modes first, the others beside it (docs/DESIGN.md, "The modes in two solves")
         low, rest = lowest_first(H, n_modes, cluster_modes, points=prep.points, rng=rng, backend=backend)
@@ -592,15 +595,56 @@ def _by_piece(shape, groups: list, options: dict, t_start: float) -> Decompositi
         groups = groups[:MAX_PIECES]
     subs = []
     stiffness = options["stiffness"]
-    for k, idx in enumerate(groups):
-        piece = Shape(shape.points[idx], _faces_within(shape.faces, idx, len(shape.points)),
-                      name=f"{shape.name}#{k + 1}")
-        opts = {**options, "stiffness": None if stiffness is None else np.asarray(stiffness).ravel()[idx]}
+    n, faces = len(shape.points), shape.faces
+    shapes = [Shape(shape.points[idx], None if faces is None else _faces_within(faces, idx, n),
+                    name=f"{shape.name}#{k + 1}") for k, idx in enumerate(groups)]
+    counts = _allotted(options["n_parts"], shapes)
+    for k, (idx, piece) in enumerate(zip(groups, shapes, strict=True)):
+        opts = {**options, "stiffness": None if stiffness is None else np.asarray(stiffness).ravel()[idx],
+                "n_parts": counts[k]}
         if len(idx) < SMALL_PIECE:
             opts.update(initial_parts=None)  # one part (decompose's rule for a small shape)
         log.info("piece %d of %d: %d vertices", k + 1, len(groups), len(idx))
         subs.append(decompose(piece, **opts))
     return _stitch(shape, groups, subs, t_start)
+
+
+def _cloud_pieces(prep: Prepared, W: sp.spmatrix) -> list | None:
+    """The separate pieces of a point cloud: the input points of each connected piece of its
+    analysis graph `W` of at least 1% of the analysis points (as :func:`modalparts.shape.pieces`
+    finds a mesh's), the largest first; None for fewer than two. Each piece's own rigid motions
+    are zero modes of one analysis: 30 separate objects leave 174 of them, and no low mode."""
+    n_comp, comp = csgraph.connected_components(W, directed=False)
+    if n_comp < 2:
+        return None
+    sizes = np.bincount(comp)
+    big = np.flatnonzero(sizes >= max(0.01 * len(comp), MIN_POINTS))
+    if len(big) < 2:
+        return None
+    big = big[np.argsort(-sizes[big], kind="stable")]
+    on_input = comp[prep.vertex_map]
+    return [np.flatnonzero(on_input == c) for c in big]
+
+
+def _allotted(n_parts: int | None, shapes: list) -> list:
+    """A count given for a file of several pieces, shared among the `shapes` of its pieces by their
+    surface area (their points' share for a cloud), largest remainders first and one part each
+    at least; None for each without a count."""
+    if n_parts is None:
+        return [None] * len(shapes)
+    size = np.array([_area(s) if s.faces is not None else len(s.points) for s in shapes], np.float64)
+    ideal = n_parts * size / size.sum()
+    k = np.maximum(np.floor(ideal), 1).astype(np.int64)
+    while k.sum() < n_parts:
+        k[np.argmax(ideal - k)] += 1
+    while k.sum() > n_parts and (k > 1).any():
+        k[np.argmin(np.where(k > 1, ideal - k, np.inf))] -= 1
+    return [int(c) for c in k]
+
+
+def _area(shape: Shape) -> float:
+    tri = shape.points[shape.faces]
+    return float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
 
 
 def _faces_within(faces: np.ndarray, idx: np.ndarray, n: int) -> np.ndarray:
@@ -636,11 +680,12 @@ def _stitch(shape, groups: list, subs: list, t_start: float) -> Decomposition:
     notes += [f"piece {k + 1}: {note}" for k, d in enumerate(subs) for note in d.prepared.notes]
     if missing.any():
         notes.append(f"{int(missing.sum())} vertices in no analysed piece: labelled by nearest point")
-    faces = [d.prepared.faces + o for d, o in zip(subs, po, strict=False)]
-    rims = [np.zeros(len(d.prepared.points), bool) if d.prepared.boundary is None else d.prepared.boundary
-            for d in subs]
-    prep = Prepared(points, np.concatenate(faces), vertex_map, any(d.prepared.subsampled for d in subs), notes,
-                    np.concatenate(rims))
+    faces, rims = None, None
+    if shape.faces is not None:
+        faces = np.concatenate([d.prepared.faces + o for d, o in zip(subs, po, strict=False)])
+        rims = np.concatenate([np.zeros(len(d.prepared.points), bool) if d.prepared.boundary is None
+                               else d.prepared.boundary for d in subs])
+    prep = Prepared(points, faces, vertex_map, any(d.prepared.subsampled for d in subs), notes, rims)
     point_labels = np.concatenate([d.point_labels + o for d, o in zip(subs, jo, strict=False)])
     labels = point_labels[vertex_map]
     J = int(jo[-1])
