@@ -422,3 +422,13 @@ def test_a_cloud_of_small_blobs_is_over_segmented_one_part_each():
     dec = decompose(Shape(np.vstack([p, dust])), rigging=False)
     assert dec.clustering.n_parts <= max(OVERSEGMENTS) + 3
     assert all(len(np.unique(dec.labels[len(p) + 60 * k:len(p) + 60 * (k + 1)])) == 1 for k in range(3))
+
+
+def test_a_vertex_in_no_face_far_away_is_no_scale():
+    # an exporter's sentinel at 1e6, or a stray origin beside a model at map coordinates: the tolerances
+    # came from the diagonal of every vertex, and "every face has zero area" (exit 2)
+    p, f, _ = capsule_chain(3)
+    alone = decompose(Shape(p, f), rigging=False)
+    for offset, stray in (([0.0, 0.0, 0.0], [1e6, 1e6, 1e6]), ([5e5, 4.2e6, 100.0], [0.0, 0.0, 0.0])):
+        dec = decompose(Shape(np.vstack([p + offset, stray]), f), rigging=False)
+        assert np.array_equal(dec.labels[:-1], alone.labels)

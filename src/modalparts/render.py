@@ -131,6 +131,7 @@ def draw_shape(ax, points, faces, colors, frame, *, title=None, point_size=None)
         fc = colors[f].mean(axis=1) * shade[:, None]
         order = np.argsort(tri[:, :, 2].mean(axis=1))
         ax.add_collection(_flat_triangles(tri[order, :, :2], np.clip(fc[order], 0, 1)), autolim=False)
+        P = tri.reshape(-1, 3)  # the limits: a vertex in no face (a sentinel far away) is not drawn
     else:
         order = np.argsort(P[:, 2])
         # marker areas that cover a panel's silhouette (4000 / n was faint)
@@ -344,6 +345,7 @@ def _visible_labels(points, faces, labels, frame, *, pixels: int = 200) -> np.nd
         tri = P[faces]
         order = np.argsort(tri[:, :, 2].mean(axis=1))
         ax.add_collection(_flat_triangles(tri[order, :, :2], code[labels[faces[order, 0]]]), autolim=False)
+        P = tri.reshape(-1, 3)  # as drawn (draw_shape)
     else:
         order = np.argsort(P[:, 2])
         ax.scatter(P[order, 0], P[order, 1], c=code[labels[order]], s=4.0, linewidths=0, antialiased=False)

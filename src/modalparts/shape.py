@@ -286,9 +286,9 @@ class Prepared:
 
 
 def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
-    """The distinct points of `shape` (quantized at 1e-9 of the diagonal, in the
-    file order of their first occurrence) and each input vertex's index among them."""
-    points, scale = shape.points, shape.diagonal
+    """The distinct points of `shape` (quantized at 1e-9 of the diagonal of its faces' vertices,
+    in the file order of their first occurrence) and each input vertex's index among them."""
+    points, scale = shape.points, _used_diagonal(shape)
     if scale <= 0:
         raise InputError("degenerate geometry: all points coincide")
     keys = np.round((points - points.min(0)) / (scale * 1e-9)).astype(np.int64)
@@ -303,6 +303,16 @@ def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
     return points[first[order]], rank[inverse.ravel()]
+
+
+def _used_diagonal(shape: Shape) -> float:
+    """The bounding-box diagonal of the vertices the faces use (of every point for a cloud): a vertex in
+    no face (an exporter's sentinel, a stray origin beside a model at map coordinates) is no scale."""
+    if shape.faces is None or not len(shape.faces):
+        return shape.diagonal
+    used = np.zeros(len(shape.points), bool)
+    used[shape.faces.ravel()] = True
+    return float(np.linalg.norm(np.ptp(shape.points[used], axis=0)))
 
 
 def _clean_faces(points: np.ndarray, faces: np.ndarray, diagonal: float) -> tuple[np.ndarray, int]:
@@ -366,7 +376,7 @@ def outward(shape: Shape) -> Shape:
     local = upoints - (centre / np.bincount(comp, minlength=n_comp)[:, None])[comp]
     fc = comp[f[:, 0]]
     volume = np.bincount(fc, np.einsum("ij,ij->i", local[f[:, 0]], np.cross(local[f[:, 1]], local[f[:, 2]])), n_comp)
-    turn ^= (volume < -6e-9 * shape.diagonal ** 3)[fc]
+    turn ^= (volume < -6e-9 * _used_diagonal(shape) ** 3)[fc]
     if not turn.any():
         return shape
     out = shape.faces.copy()
@@ -499,7 +509,7 @@ def _cleaned(shape: Shape):
         upoints, merged = _merge_duplicates(shape)
         faces, n_bad, edges, counts = None, 0, None, None
         if shape.faces is not None and len(upoints) >= MIN_POINTS:
-            faces, n_bad = _clean_faces(upoints, merged[shape.faces], shape.diagonal)
+            faces, n_bad = _clean_faces(upoints, merged[shape.faces], _used_diagonal(shape))
             edges, counts = mesh_edges(faces, return_counts=True)
         hit = (upoints, merged, faces, n_bad, edges, counts)
         for a in hit:
