@@ -393,6 +393,13 @@ def test_a_byte_order_mark_before_the_first_line_is_no_text(tmp_path):
     g.save_json(str(tmp_path / "m.gltf"))
     (tmp_path / "m.gltf").write_bytes(b"\xef\xbb\xbf" + (tmp_path / "m.gltf").read_bytes())
     assert len(load(tmp_path / "m.gltf").points) == len(ball.vertices)
+    # a PLY (ASCII and binary) and an ASCII STL were refused ("not a PLY", "not a binary STL")
+    tri = ball.vertices[ball.faces]
+    for name, data in (("a.ply", trimesh.exchange.ply.export_ply(ball, encoding="ascii")),
+                       ("b.ply", trimesh.exchange.ply.export_ply(ball)),
+                       ("c.stl", _stl_ascii(tri, "ball").encode())):
+        (tmp_path / name).write_bytes(b"\xef\xbb\xbf" + data)
+        assert len(load(tmp_path / name).faces) == len(ball.faces)
 
 
 def _rare_layouts(ball):
@@ -689,16 +696,17 @@ def test_ascii_stl_whatever_its_solid_is_named(tmp_path, name):
     assert np.array_equal(shape.faces, np.arange(3 * len(tri)).reshape(-1, 3))
 
 
-@pytest.mark.parametrize("wrong", [-10, 10, "cut"])
+@pytest.mark.parametrize("wrong", [-10, 10, "cut", "padded"])
 def test_binary_stl_whose_count_is_wrong(tmp_path, capsys, wrong):
     """A binary STL whose header's facet count is off was 'holds no geometry': the facets its size holds
-    are read, with a warning; a file cut inside a facet is refused, naming the count and the size."""
+    are read, with a warning; a file cut inside a facet is refused, naming the count and the size. A
+    byte or two after the facets (an exporter's padding) are left (was refused as not an STL)."""
     ball = trimesh.creation.icosphere(subdivisions=1)
     tri = ball.vertices[ball.faces].astype(np.float32)
     facets = np.zeros(len(tri), [("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
     facets["v"] = tri
-    count = len(tri) + (0 if wrong == "cut" else wrong)
-    body = facets.tobytes()[:-7] if wrong == "cut" else facets.tobytes()
+    count = len(tri) + (wrong if isinstance(wrong, int) else 0)
+    body = facets.tobytes()[:-7] if wrong == "cut" else facets.tobytes() + b"\n\0" * (wrong == "padded")
     (tmp_path / "m.stl").write_bytes(b"solid exported".ljust(80, b" ") + struct.pack("<I", count) + body)
     if wrong == "cut":
         assert main(["-q", "decompose", str(tmp_path / "m.stl"), "-o", str(tmp_path / "out")]) == 2
@@ -724,6 +732,16 @@ def test_text_points_with_decimal_commas(tmp_path, row):
     (tmp_path / "u.xyz").write_text("1 2 3\n1_0 2 3\n4 5 6\n")  # float() reads '1_0' as 10
     with pytest.raises(InputError, match="line 2: not a number"):
         load(tmp_path / "u.xyz")
+
+
+def test_text_points_in_quotes(tmp_path):
+    """A spreadsheet's CSV quotes every value ('"1.5","2.25","3"'): it was refused ("not a number")."""
+    p = np.random.default_rng(0).normal(size=(50, 3)) * 100
+    rows = ['"{:.4f}","{:.4f}","{:.4f}"'.format(*q) for q in p]
+    (tmp_path / "m.csv").write_text('"x","y","z"\n' + "\n".join(rows) + "\n")
+    (tmp_path / "r.xyz").write_text("\n".join(rows[:10] + ['"1,234.5" "2" "3"'] + rows[10:]) + "\n")
+    np.testing.assert_allclose(load(tmp_path / "m.csv").points, np.round(p, 4))
+    np.testing.assert_allclose(load(tmp_path / "r.xyz").points[10], [1234.5, 2, 3])
 
 
 @pytest.mark.parametrize("first", ["grouped", "plain"])

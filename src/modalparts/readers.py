@@ -29,7 +29,7 @@ __all__ = ["read", "up_axis", "MESH_FORMATS", "POINT_FORMATS"]
 log = logging.getLogger(__name__)
 
 MESH_FORMATS = (".obj", ".off", ".ply", ".stl", ".gltf", ".glb")
-POINT_FORMATS = (".ply", ".xyz", ".pts", ".txt", ".npy")
+POINT_FORMATS = (".ply", ".xyz", ".pts", ".txt", ".csv", ".npy")
 
 
 def read(path: Path):
@@ -114,7 +114,7 @@ def _read(path: Path, suffix: str):
         if np.iscomplexobj(array):
             raise InputError(f"{path.name} holds complex numbers, not coordinates")
         return array, None, None
-    if suffix in (".xyz", ".pts", ".txt"):
+    if suffix in (".xyz", ".pts", ".txt", ".csv"):
         return _load_text_points(path), None, None
     if suffix in _READERS:
         return _READERS[suffix](path)
@@ -124,8 +124,9 @@ def _read(path: Path, suffix: str):
 def _load_text_points(path: Path) -> np.ndarray:
     """The first three values of each row of a text cloud (:func:`_fields`); a first row of one
     value (a .pts count) or of names (``x y z``) is skipped, ``#`` and ``//`` lines are comments.
-    All rows at once (:func:`_text_points_at_once`); row by row only to say what is wrong where."""
-    fast = _text_points_at_once(_text_bytes(path))
+    All rows at once (:func:`_text_points_at_once`); row by row only to say what is wrong where.
+    Double quotes are dropped (a spreadsheet's CSV quotes every value)."""
+    fast = _text_points_at_once(_text_bytes(path).replace(b'"', b""))
     return fast if fast is not None else _text_points_by_row(path)
 
 
@@ -172,7 +173,7 @@ def _text_points_by_row(path: Path) -> np.ndarray:
     rows, headed = [], False
     with open(path, encoding="utf-8-sig", errors="replace") as fh:  # -sig: a byte-order mark is no text
         for lineno, line in enumerate(fh, 1):
-            parts = _fields(line)
+            parts = _fields(line.replace('"', ""))
             if not parts or parts[0].startswith(("#", "//")):
                 continue
             if len(parts) < 3:
@@ -556,6 +557,7 @@ def _load_ply(path: Path):
     and reorders faces). Another element of vertex index lists (a scan's ``range_grid``) is an error
     rather than a point cloud."""
     data = path.read_bytes()
+    data = data[len(_BOM):] if data.startswith(_BOM) else data  # an editor's byte-order mark before "ply"
     fmt, elements, body = _ply_header(data, path.name)
     if fmt == "ascii":
         els = _ply_ascii(data[body:], elements, path.name)
@@ -600,12 +602,14 @@ def _load_stl(path: Path):
     """An STL's triangles, three points each as the file stores them. Binary when its size is what
     its facet count says (an ASCII header may begin with 'solid' too), ASCII when it holds ``vertex``
     rows (whatever its solid's name says), else binary with the facets its size holds when the
-    count is wrong (said), or refused as truncated."""
+    count is wrong (said), or refused as truncated; a few bytes after the facets (less than one) are
+    padding, said and left."""
     data = path.read_bytes()
     count = struct.unpack_from("<I", data, 80)[0] if len(data) >= 84 else -1
     if count >= 0 and len(data) != 84 + 50 * count:
         text = re.findall(rb"^[ \t]*vertex[ \t]+(\S+)[ \t]+(\S+)[ \t]+(\S+)", data, re.MULTILINE | re.IGNORECASE)
-        if text and data.lstrip().lower().startswith(b"solid"):
+        plain = data[len(_BOM):] if data.startswith(_BOM) else data
+        if text and plain.lstrip().lower().startswith(b"solid"):
             try:
                 corners = np.array(text, dtype=np.float64)
             except ValueError:
@@ -616,12 +620,15 @@ def _load_stl(path: Path):
                                  "not three per facet")
             return corners, np.arange(len(corners)).reshape(-1, 3), None
         held = (len(data) - 84) // 50
-        if (len(data) - 84) % 50 or held == 0:
-            kind = "neither an ASCII STL (no 'solid' with 'vertex' rows) nor" if not text else "not"
-            raise InputError(f"cannot read {path.name}: {kind} a binary STL (its header says {count} facets, "
-                             f"{84 + 50 * count} bytes, and it holds {len(data)} bytes)")
-        log.warning("%s: its header says %d facets, the file holds %d: all %d read", path.name, count, held, held)
-        count = held
+        if count > 0 and held == count:  # padding after the facets
+            log.warning("%s: %d bytes after its %d facets left", path.name, len(data) - 84 - 50 * count, count)
+        else:
+            if (len(data) - 84) % 50 or held == 0:
+                kind = "neither an ASCII STL (no 'solid' with 'vertex' rows) nor" if not text else "not"
+                raise InputError(f"cannot read {path.name}: {kind} a binary STL (its header says {count} facets, "
+                                 f"{84 + 50 * count} bytes, and it holds {len(data)} bytes)")
+            log.warning("%s: its header says %d facets, the file holds %d: all %d read", path.name, count, held, held)
+            count = held
     if count <= 0:
         raise InputError(f"{path.name} holds no facets")
     corners = np.frombuffer(data, _FACET, count=count, offset=84)["corners"].reshape(-1, 3).astype(np.float64)
