@@ -195,3 +195,18 @@ def test_outward_turns_only_the_pieces_that_point_inwards():
     cap = ball.faces[ball.vertices[ball.faces].mean(axis=1)[:, 2] > 0]
     half = outward(Shape(ball.vertices + 1e6, cap[:, ::-1]))
     assert np.array_equal(half.faces, cap)
+
+
+def test_fans_of_slivers_are_analysed_as_a_sample_of_the_surface():
+    # a CAD export's cylinder: each cap a fan about one vertex, the side slivers from cap to cap (8002
+    # vertices took 80 s and 3.5 GB, the Hessian one dense block per fan); a regular mesh is not sampled
+    m = trimesh.creation.cylinder(radius=0.3, height=4, sections=300)
+    prep = prepare(Shape(m.vertices, m.faces), max_points=1000)
+    assert prep.faces is None and prep.subsampled and 900 <= len(prep.points) <= 1000
+    assert any("sampled from the surface" in n for n in prep.notes)
+    d = np.linalg.norm(prep.points[prep.vertex_map] - m.vertices, axis=1)
+    assert d.max() < 0.1  # every vertex takes a sample near it
+    side = np.abs(prep.points[:, 2]) < 1.9
+    assert side.mean() > 0.8  # by area: the side holds most of the surface, and no vertex but on the caps
+    for regular in (trimesh.creation.cylinder(radius=0.3, height=1, sections=64), trimesh.creation.icosphere(3)):
+        assert prepare(Shape(regular.vertices, regular.faces)).faces is not None

@@ -459,7 +459,13 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
     # on the cleaned mesh (whole pieces are kept or dropped, so their rims are the same)
     boundary = rim[kept_idx] if faces is not None else None
     subsampled = len(apoints) > max_points
-    if subsampled:
+    if afaces is not None and _fanned(afaces, len(apoints)):
+        apoints = _surface_sample(apoints, afaces, max_points)
+        notes.append(f"fans of many triangles about one vertex: analysed on {len(apoints)} points "
+                     "sampled from the surface, as a cloud")
+        afaces, boundary, subsampled = None, None, True
+        new_of_merged[:] = -1  # every vertex takes its nearest sample
+    elif subsampled:
         apoints, afaces, cell, boundary = _subsample(apoints, afaces, boundary, max_points,
                                                      edges=edges[0] if faces is not None and keep.all() else None)
         notes.append(f"analysed on a subsample of {len(apoints)} of {len(kept_idx)} points")
@@ -737,6 +743,36 @@ def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
             if count > 0.95 * target:
                 break
     return pick(hi if chosen is None else chosen)
+
+
+#: a triangulation whose energy's Hessian would be this many times as dense as a regular one's is
+#: analysed as a cloud sampled from its surface (:func:`_fanned`)
+FAN_DENSITY = 4.0
+
+
+def _fanned(faces: np.ndarray, n: int) -> bool:
+    """Whether `faces` fan about vertices of high degree so much that the energy's Hessian, one dense
+    block per vertex and its ring, would hold `FAN_DENSITY` times the nonzeros of a regular
+    triangulation's (degree 6: 49 blocks per vertex). A CAD export's caps are fans of thousands of
+    slivers about one vertex: a cylinder of 8002 vertices took 80 s and 3.5 GB."""
+    degree = np.bincount(mesh_edges(faces).ravel(), minlength=n).astype(np.float64)
+    return float(((degree + 1) ** 2).sum()) > FAN_DENSITY * 49.0 * n
+
+
+def _surface_sample(points: np.ndarray, faces: np.ndarray, target: int) -> np.ndarray:
+    """About `target` points spread evenly over the surface: a sample of four times as many, by
+    area (a fixed seed), thinned by :func:`spread_sample`."""
+    tri = points[faces]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    rng = np.random.default_rng(0)
+    m = 4 * target
+    pick = rng.choice(len(faces), m, p=area / area.sum())
+    u, v = rng.random((2, m))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t = tri[pick]
+    dense = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    return dense[spread_sample(dense, target)]
 
 
 def _voxel_subsample(points: np.ndarray, target: int):
