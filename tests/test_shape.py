@@ -33,7 +33,11 @@ def test_point_formats(tmp_path):
     np.savetxt(tmp_path / "a.xyz", p)
     (tmp_path / "a.pts").write_text(f"{len(p)}\n" + "\n".join(" ".join(map(str, r)) for r in p))
     trimesh.PointCloud(p).export(tmp_path / "a.ply")
-    for name in ["a.npy", "a.xyz", "a.pts", "a.ply"]:
+    # a .pts of several scans, each after its count, with intensity and colour (was "line 32: expected x y z")
+    scan = "".join(f"{len(q)}\n" + "".join(f"{x} {y} {z} -1204 90 87 76\n" for x, y, z in q) for q in (p[:30], p[30:]))
+    (tmp_path / "b.pts").write_text(scan)
+    (tmp_path / "c.pts").write_text(scan.replace(" -1204 90 87 76", "", 3))  # rows of 3 and of 7 values
+    for name in ["a.npy", "a.xyz", "a.pts", "a.ply", "b.pts", "c.pts"]:
         s = load(tmp_path / name)
         assert s.faces is None
         assert np.allclose(s.points, p, atol=1e-6), name

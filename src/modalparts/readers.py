@@ -164,6 +164,8 @@ def _text_points_at_once(data: bytes) -> np.ndarray | None:
     except ValueError:
         return None
     rows = count > 0
+    one = rows & (count == 1)
+    rows &= ~(one & (values[np.minimum(start, len(values) - 1)] % 1 == 0))  # a scan's count (a .pts of many)
     if (count[rows] < 3).any():
         return None
     return values[start[rows][:, None] + np.arange(3)]
@@ -177,6 +179,8 @@ def _text_points_by_row(path: Path) -> np.ndarray:
             if not parts or parts[0].startswith(("#", "//")):
                 continue
             if len(parts) < 3:
+                if len(parts) == 1 and parts[0].isdigit():
+                    continue  # a .pts header with the point count, one per scan
                 if not rows and len(parts) == 1:
                     continue  # a .pts header with the point count
                 raise InputError(f"{path.name}, line {lineno}: expected x y z, got {line.strip()!r}")
