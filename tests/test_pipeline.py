@@ -432,3 +432,7 @@ def test_a_vertex_in_no_face_far_away_is_no_scale():
     for offset, stray in (([0.0, 0.0, 0.0], [1e6, 1e6, 1e6]), ([5e5, 4.2e6, 100.0], [0.0, 0.0, 0.0])):
         dec = decompose(Shape(np.vstack([p + offset, stray]), f), rigging=False)
         assert np.array_equal(dec.labels[:-1], alone.labels)
+    # a cloud's outlier at 1e10: every other point merged into one at its scale ("too few distinct points")
+    cloud = decompose(Shape(p), rigging=False)
+    far = decompose(Shape(np.vstack([p, [1e10, 0.0, 0.0]])), rigging=False)
+    assert np.array_equal(far.labels[:-1], cloud.labels)

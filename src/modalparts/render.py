@@ -182,7 +182,8 @@ def preview(dec, path, *, n_show_modes: int = 4) -> None:
     if shape.faces is not None:
         big = len(shape.faces) > PREVIEW_FACES and prep.faces is not None
     else:
-        big = len(shape.points) > PREVIEW_POINTS
+        # a cloud's analysed points where it has more (stray points far off would shrink the panels)
+        big = len(shape.points) > PREVIEW_POINTS or len(prep.points) < len(shape.points)
     pts, faces, lab = (prep.points, prep.faces, dec.point_labels) if big else (shape.points, shape.faces, dec.labels)
     _both_sides(fig, [gs[0, 0], gs[0, 1]], pts, faces, lab, colors, frame, f"{shape.name}: {dec.n_parts} parts")
 

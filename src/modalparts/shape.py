@@ -291,7 +291,7 @@ def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
     points, scale = shape.points, _used_diagonal(shape)
     if scale <= 0:
         raise InputError("degenerate geometry: all points coincide")
-    keys = np.round((points - points.min(0)) / (scale * 1e-9)).astype(np.int64)
+    keys = np.clip(np.round((points - points.min(0)) / (scale * 1e-9)), 0, 2.0**62).astype(np.int64)
     # one 64-bit hash per row makes a 1-D unique, faster than one over rows; rows of one
     # hash must be one point, else (never seen) the exact unique over rows decides
     h = keys @ np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9], dtype=np.uint64).view(np.int64)
@@ -306,10 +306,13 @@ def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _used_diagonal(shape: Shape) -> float:
-    """The bounding-box diagonal of the vertices the faces use (of every point for a cloud): a vertex in
-    no face (an exporter's sentinel, a stray origin beside a model at map coordinates) is no scale."""
-    if shape.faces is None or not len(shape.faces):
-        return shape.diagonal
+    """The bounding-box diagonal of the vertices the faces use (of all but the farthest 0.5% on each
+    side for a cloud): a vertex in no face (an exporter's sentinel, a stray origin beside a model at map
+    coordinates) or a cloud's outlier is no scale."""
+    if shape.faces is None or not len(shape.faces):  # a cloud: the box of all but its farthest points
+        lo, hi = np.quantile(shape.points, [0.005, 0.995], axis=0)
+        box = float(np.linalg.norm(hi - lo))
+        return box if box > 0 else shape.diagonal
     used = np.zeros(len(shape.points), bool)
     used[shape.faces.ravel()] = True
     return float(np.linalg.norm(np.ptp(shape.points[used], axis=0)))
