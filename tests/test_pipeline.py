@@ -436,3 +436,17 @@ def test_a_vertex_in_no_face_far_away_is_no_scale():
     cloud = decompose(Shape(p), rigging=False)
     far = decompose(Shape(np.vstack([p, [1e10, 0.0, 0.0]])), rigging=False)
     assert np.array_equal(far.labels[:-1], cloud.labels)
+
+
+def test_a_piece_of_fans_beside_a_mesh_is_stitched():
+    # the fanned piece is analysed as a cloud (shape._fanned), the other as a mesh: the stitch took
+    # every piece's faces
+    import trimesh
+
+    fan = trimesh.creation.cylinder(radius=0.3, height=4, sections=300)
+    p, f, _ = capsule_chain(2)
+    shape = Shape(np.vstack([fan.vertices, p + [3.0, 0.0, 0.0]]), np.vstack([fan.faces, f + len(fan.vertices)]))
+    dec = decompose(shape, max_points=1000)
+    assert sorted(d.prepared.faces is None for d in dec.pieces) == [False, True]
+    assert dec.skin_weights.shape[0] == len(fan.vertices) + len(p)
+    assert len(np.unique(dec.labels[:len(fan.vertices)])) == 1

@@ -681,8 +681,9 @@ def _stitch(shape, groups: list, subs: list, t_start: float) -> Decomposition:
     if missing.any():
         notes.append(f"{int(missing.sum())} vertices in no analysed piece: labelled by nearest point")
     faces, rims = None, None
-    if shape.faces is not None:
-        faces = np.concatenate([d.prepared.faces + o for d, o in zip(subs, po, strict=False)])
+    meshed = [(d, o) for d, o in zip(subs, po, strict=False) if d.prepared.faces is not None]
+    if meshed:  # (a piece of fans is analysed as a cloud: shape._fanned)
+        faces = np.concatenate([d.prepared.faces + o for d, o in meshed])
         rims = np.concatenate([np.zeros(len(d.prepared.points), bool) if d.prepared.boundary is None
                                else d.prepared.boundary for d in subs])
     prep = Prepared(points, faces, vertex_map, any(d.prepared.subsampled for d in subs), notes, rims)
