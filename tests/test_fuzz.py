@@ -24,7 +24,8 @@ SEEDS = {"test_truncated": 45, "test_nonfinite": 30, "test_scale": 16, "test_tin
          "test_duplicate_and_flipped_faces": 10, "test_non_manifold": 10, "test_single_triangle": 6, "test_dust": 10,
          "test_many_faces_few_vertices": 3, "test_random_bytes_after_a_header": 90, "test_gltf_fields": 60,
          "test_empty_file": 10, "test_folder_of_odd_inputs": 6, "test_unwritable_output": 4, "test_earlier_result": 8,
-         "test_files_that_no_result_wrote_are_kept": 3}
+         "test_files_that_no_result_wrote_are_kept": 3, "test_separate_objects": 8, "test_fans_of_slivers": 3,
+         "test_one_far_point": 8}
 SLOW = 10
 
 
@@ -238,6 +239,44 @@ def test_dust(tmp_path, capfd, seed):
         q, g = _base(rng)
         p, f = np.concatenate([q, p]), np.concatenate([g, f + len(q)])
     _check(_mesh_file(tmp_path, rng, p, f), tmp_path / "out", capfd, preview=seed < 1)
+
+
+def test_separate_objects(tmp_path, capfd, seed):
+    """Two to eight separate objects in one mesh or cloud, with or without a count: each is decomposed as a
+    piece (a cloud's pieces and a count given for several were one analysis, 6 zero modes per piece, and
+    30 objects did not end)."""
+    rng = _rng("objects", seed)
+    shapes = [_base(rng) for _ in range(int(rng.integers(2, 9)))]
+    p = np.vstack([q * rng.uniform(0.4, 1.0) + [4.0 * k, 0.0, 0.0] for k, (q, _) in enumerate(shapes)])
+    start = np.cumsum([0] + [len(q) for q, _ in shapes])
+    f = np.vstack([g + o for (_, g), o in zip(shapes, start, strict=False)])
+    path = _mesh_file(tmp_path, rng, p, f) if rng.random() < 0.5 else _mesh_file(tmp_path, rng, p, None, CLOUD)
+    more = ["--parts", str(int(rng.integers(1, 3 * len(shapes))))] if rng.random() < 0.5 else []
+    _check(path, tmp_path / "out", capfd, *more, expect=(0,))
+
+
+def test_fans_of_slivers(tmp_path, capfd, seed):
+    """A CAD export's cylinder or cone: caps fanned about one vertex of degree 300 to 1000, slivers between
+    (a cylinder of 8002 vertices took 80 s and 3.5 GB)."""
+    rng = _rng("fans", seed)
+    n = int(rng.integers(300, 1000))
+    c = trimesh.creation
+    m = c.cylinder(0.3, 4.0, sections=n) if seed % 2 == 0 else c.cone(1.0, 2.0, sections=n)
+    _check(_mesh_file(tmp_path, rng, m.vertices, m.faces), tmp_path / "out", capfd, expect=(0,))
+
+
+def test_one_far_point(tmp_path, capfd, seed):
+    """A mesh with one vertex in no face, or a cloud with one point, 1e3 to 1e38 away (an exporter's sentinel,
+    an origin beside a model at map coordinates): every face was "zero area", the cloud 2 distinct points."""
+    rng = _rng("far", seed)
+    p, f = _base(rng)
+    far = rng.choice([-1.0, 1.0], 3) * 10.0 ** rng.uniform(3, 38)
+    if rng.random() < 0.5:
+        p = p + rng.choice([0.0, 1.0]) * np.array([5e5, 4.2e6, 100.0])
+        far = far * 0 if rng.random() < 0.3 else far
+    cloud = seed % 2 == 1
+    path = _mesh_file(tmp_path, rng, np.vstack([p, far]), None if cloud else f, CLOUD if cloud else MESH)
+    _check(path, tmp_path / "out", capfd, expect=(0,))
 
 
 def test_many_faces_few_vertices(tmp_path, capfd, seed):

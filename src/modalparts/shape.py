@@ -306,11 +306,11 @@ def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _used_diagonal(shape: Shape) -> float:
-    """The bounding-box diagonal of the vertices the faces use (of all but the farthest 0.5% on each
+    """The bounding-box diagonal of the vertices the faces use (of all but the farthest 1% on each
     side for a cloud): a vertex in no face (an exporter's sentinel, a stray origin beside a model at map
     coordinates) or a cloud's outlier is no scale."""
     if shape.faces is None or not len(shape.faces):  # a cloud: the box of all but its farthest points
-        lo, hi = np.quantile(shape.points, [0.005, 0.995], axis=0)
+        lo, hi = np.quantile(shape.points, [0.01, 0.99], axis=0, method="nearest")
         box = float(np.linalg.norm(hi - lo))
         return box if box > 0 else shape.diagonal
     used = np.zeros(len(shape.points), bool)
