@@ -214,3 +214,14 @@ def test_fans_of_slivers_are_analysed_as_a_sample_of_the_surface():
     assert side.mean() > 0.8  # by area: the side holds most of the surface, and no vertex but on the caps
     for regular in (trimesh.creation.cylinder(radius=0.3, height=1, sections=64), trimesh.creation.icosphere(3)):
         assert prepare(Shape(regular.vertices, regular.faces)).faces is not None
+
+
+def test_a_soup_rounded_apart_is_welded():
+    # an STL from CAD: every triangle its own three vertices, the copies rounded apart (float32, 1e-7):
+    # nothing merged at 1e-9 of the diagonal ("too few usable points: 3 (in the largest of 1416 pieces)")
+    p, f, _ = capsule_chain(2)
+    tri = p[f].reshape(-1, 3).astype(np.float32).astype(np.float64)
+    tri += np.random.default_rng(0).normal(0, 1e-7, tri.shape)
+    prep = prepare(Shape(tri, np.arange(len(tri)).reshape(-1, 3)))
+    assert len(prep.points) == len(p) and len(prep.faces) == len(f)
+    np.testing.assert_allclose(prep.points[prep.vertex_map], tri, atol=1e-6)

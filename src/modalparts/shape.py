@@ -285,6 +285,21 @@ class Prepared:
     boundary: np.ndarray | None = None
 
 
+def _welded(points: np.ndarray, distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """As :func:`_merge_duplicates`, points within `distance` of each other (chained) made one: the
+    pairs of a k-d tree, not a grid, which would part two copies a grid line falls between."""
+    n = len(points)
+    pairs = cKDTree(points).query_pairs(distance, output_type="ndarray")
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    n_comp, comp = csgraph.connected_components(graph, directed=False)
+    first = np.full(n_comp, n)
+    np.minimum.at(first, comp, np.arange(n))
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(n_comp)
+    return points[first[order]], rank[comp]
+
+
 def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
     """The distinct points of `shape` (quantized at 1e-9 of the diagonal of its faces' vertices,
     in the file order of their first occurrence) and each input vertex's index among them."""
@@ -303,6 +318,10 @@ def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
     return points[first[order]], rank[inverse.ravel()]
+
+
+#: the weld of a triangle soup (no vertex in two faces), of the diagonal: about 16 float32 roundings
+SOUP_TOLERANCE = 1e-6
 
 
 def _used_diagonal(shape: Shape) -> float:
@@ -516,6 +535,9 @@ def _cleaned(shape: Shape):
     hit = _CLEANED.get(shape)
     if hit is None:
         upoints, merged = _merge_duplicates(shape)
+        if shape.faces is not None and len(shape.faces) > 1 and np.bincount(merged[shape.faces].ravel()).max() < 2:
+            # no vertex in two faces: a soup whose copies of a vertex an exporter rounded apart (float32)
+            upoints, merged = _welded(shape.points, SOUP_TOLERANCE * _used_diagonal(shape))
         faces, n_bad, edges, counts = None, 0, None, None
         if shape.faces is not None and len(upoints) >= MIN_POINTS:
             faces, n_bad = _clean_faces(upoints, merged[shape.faces], _used_diagonal(shape))
