@@ -875,3 +875,17 @@ def test_an_off_whose_counts_are_no_counts_is_said(tmp_path, capsys):
         assert main(["-q", "decompose", str(tmp_path / "m.off"), "-o", str(tmp_path / "out")]) == 2
         err = capsys.readouterr().err.strip()
         assert said in err and len(err.splitlines()) == 1
+
+
+def test_an_off_of_one_number_per_line(tmp_path, capsys):
+    # some exporters wrap an OFF at every number: "no vertex and face counts after OFF" (exit 2)
+    ball = trimesh.creation.icosphere(subdivisions=1)
+    numbers = [*ball.vertices.ravel(), *np.column_stack([np.full(len(ball.faces), 3), ball.faces]).ravel()]
+    for counts in ([len(ball.vertices), len(ball.faces), 0], [len(ball.vertices), len(ball.faces)]):
+        (tmp_path / "m.off").write_text("OFF\n" + "".join(f"{v:.17g}\n" for v in [*counts, *numbers]))
+        shape = load(tmp_path / "m.off")
+        np.testing.assert_allclose(shape.points, ball.vertices)
+        assert np.array_equal(shape.faces, ball.faces)
+    (tmp_path / "m.off").write_text("OFF\n" + "".join(f"{v:.17g}\n" for v in [42, 80, 0, *numbers[:-4]]))
+    assert main(["-q", "decompose", str(tmp_path / "m.off"), "-o", str(tmp_path / "out")]) == 2
+    assert "a stream of numbers that is not 42 vertices and 80 faces" in capsys.readouterr().err

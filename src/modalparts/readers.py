@@ -414,6 +414,8 @@ def _load_off(path: Path):
                              f"{values[first[0]] if len(count) else '(none)'}, not 3")
         first, count = first[1:], count[1:]
     width = 4 if b"4" in head.group(1) else 3  # 4OFF: homogeneous coordinates
+    if len(count) and (count[0] < 2 or (count[1:] == 1).mean() > 0.5):  # a number per line, not a row
+        return _off_stream(values[first[0]:], width, path.name)
     if len(count) == 0 or count[0] < 2:
         raise InputError(f"cannot read {path.name}: no vertex and face counts after OFF")
     n_v, n_f = values[first[0]:first[0] + 2]
@@ -437,6 +439,29 @@ def _load_off(path: Path):
     if (n < 0).any() or (fc < n + 1).any():
         raise InputError(f"cannot read {path.name}: a face line holds fewer vertex indices than it announces")
     return (points, *_polygons(n, _as_index(values[_ranges(fs + 1, n)], path.name), path.name, points))
+
+
+def _off_stream(values: np.ndarray, width: int, name: str):
+    """An OFF written as a stream of numbers, not rows (one per line, as some exporters wrap it): the
+    counts, the vertices, then each face's corner count and corners (no colours: nothing ends a face)."""
+    if len(values) < 2 or not all(v >= 0 and v == int(v) for v in values[:2]):
+        raise InputError(f"cannot read {name}: no vertex and face counts after OFF")
+    n_v, n_f = int(values[0]), int(values[1])
+    for at in (3, 2):  # the edge count is optional in a stream: the faces' corner counts tell
+        end = at + width * n_v
+        if len(values) < end:
+            continue
+        coords = values[at:end].reshape(n_v, width)
+        points = coords[:, :3] / coords[:, 3:] if width == 4 else coords
+        if n_f == 0:
+            return points, None, None
+        rest = values[end:]
+        n = int(rest[0]) if len(rest) and rest[0] == int(rest[0]) else 0
+        if n >= 3 and len(rest) >= n_f * (n + 1) and (rest[:n_f * (n + 1):n + 1] == n).all():
+            table = _as_index(rest[:n_f * (n + 1)].reshape(n_f, n + 1)[:, 1:], name)
+            return (points, *_polygons(np.full(n_f, n), table.ravel(), name, points))
+    raise InputError(f"cannot read {name}: a stream of numbers that is not {n_v} vertices and {n_f} faces "
+                     "of one corner count")
 
 
 _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
