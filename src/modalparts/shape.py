@@ -481,7 +481,7 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
     # on the cleaned mesh (whole pieces are kept or dropped, so their rims are the same)
     boundary = rim[kept_idx] if faces is not None else None
     subsampled = len(apoints) > max_points
-    if afaces is not None and _fanned(afaces, len(apoints)):
+    if afaces is not None and _fanned(afaces, len(apoints), edges[0] if keep.all() else None):
         apoints = _surface_sample(apoints, afaces, max_points)
         notes.append(f"fans of many triangles about one vertex: analysed on {len(apoints)} points "
                      "sampled from the surface, as a cloud")
@@ -775,12 +775,13 @@ def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
 FAN_DENSITY = 4.0
 
 
-def _fanned(faces: np.ndarray, n: int) -> bool:
+def _fanned(faces: np.ndarray, n: int, edges: np.ndarray | None = None) -> bool:
     """Whether `faces` fan about vertices of high degree so much that the energy's Hessian, one dense
     block per vertex and its ring, would hold `FAN_DENSITY` times the nonzeros of a regular
     triangulation's (degree 6: 49 blocks per vertex). A CAD export's caps are fans of thousands of
-    slivers about one vertex: a cylinder of 8002 vertices took 80 s and 3.5 GB."""
-    degree = np.bincount(mesh_edges(faces).ravel(), minlength=n).astype(np.float64)
+    slivers about one vertex: a cylinder of 8002 vertices took 80 s and 3.5 GB. `edges`: those of `faces`,
+    if known."""
+    degree = np.bincount((mesh_edges(faces) if edges is None else edges).ravel(), minlength=n).astype(np.float64)
     return float(((degree + 1) ** 2).sum()) > FAN_DENSITY * 49.0 * n
 
 
