@@ -786,19 +786,12 @@ def _fanned(faces: np.ndarray, n: int, edges: np.ndarray | None = None) -> bool:
 
 
 def _surface_sample(points: np.ndarray, faces: np.ndarray, target: int) -> np.ndarray:
-    """About `target` points spread evenly over the surface: a sample of four times as many, by
+    """About `target` points spread evenly over the surface: trimesh's sample of four times as many by
     area (a fixed seed), thinned by :func:`spread_sample`."""
-    tri = points[faces]
-    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    rng = np.random.default_rng(0)
-    m = 4 * target
-    pick = rng.choice(len(faces), m, p=area / area.sum())
-    u, v = rng.random((2, m))
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    t = tri[pick]
-    dense = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
-    return dense[spread_sample(dense, target)]
+    import trimesh
+
+    dense = trimesh.sample.sample_surface(trimesh.Trimesh(points, faces, process=False), 4 * target, seed=0)[0]
+    return np.asarray(dense, np.float64)[spread_sample(dense, target)]
 
 
 def _voxel_subsample(points: np.ndarray, target: int):
