@@ -185,6 +185,18 @@ def test_a_cloud_of_separate_objects_gets_per_object_the_parts_it_gets_alone():
     assert given.n_parts == 5 and [d.n_parts for d in given.pieces] == [3, 2]
 
 
+def test_a_count_given_is_shared_by_area_but_a_plate_of_few_vertices_takes_few():
+    # a ground plate of 26 vertices holds most of the area: it was given 5 of 6 parts and split into 2,
+    # the chain into 1; now at most one part per 8 points, the rest to the chain
+    import trimesh
+
+    p, f, _ = capsule_chain(3)
+    plate = trimesh.creation.box(extents=[20.0, 20.0, 0.1]).subdivide()
+    shape = Shape(np.vstack([p, plate.vertices + [0.0, 0.0, -5.0]]), np.vstack([f, plate.faces + len(p)]))
+    dec = decompose(shape, n_parts=6, rigging=False)
+    assert [d.n_parts for d in dec.pieces] == [2, 3]
+
+
 def test_small_separate_pieces_are_one_part_each():
     # three balls of 42 vertices, too few for an over-segmentation: one part and one joint each
     import trimesh

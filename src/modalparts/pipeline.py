@@ -628,15 +628,16 @@ def _cloud_pieces(prep: Prepared, W: sp.spmatrix) -> list | None:
 
 def _allotted(n_parts: int | None, shapes: list) -> list:
     """A count given for a file of several pieces, shared among the `shapes` of its pieces by their
-    surface area (their points' share for a cloud), largest remainders first and one part each
-    at least; None for each without a count."""
+    surface area (their points' share for a cloud), largest remainders first, one part each at least
+    and one per 8 points at most (a large plate of few vertices); None for each without a count."""
     if n_parts is None:
         return [None] * len(shapes)
     size = np.array([_area(s) if s.faces is not None else len(s.points) for s in shapes], np.float64)
+    cap = np.array([max(1, len(s.points) // 8) for s in shapes])
     ideal = n_parts * size / size.sum()
-    k = np.maximum(np.floor(ideal), 1).astype(np.int64)
-    while k.sum() < n_parts:
-        k[np.argmax(ideal - k)] += 1
+    k = np.clip(np.floor(ideal), 1, cap).astype(np.int64)
+    while k.sum() < n_parts and (k < cap).any():
+        k[np.argmax(np.where(k < cap, ideal - k, -np.inf))] += 1
     while k.sum() > n_parts and (k > 1).any():
         k[np.argmin(np.where(k > 1, ideal - k, np.inf))] -= 1
     return [int(c) for c in k]
