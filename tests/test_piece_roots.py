@@ -27,18 +27,18 @@ GAP = 6.0  # the second piece is this far along y: far from the first (which spa
 
 @pytest.fixture(scope="module")
 def two_pieces():
-    """Two bent 3-segment tubes apart in one shape, decomposed per piece (the automatic count) and as one
-    analysis whose patch graph has two components (`n_parts` given); the piece of every vertex."""
+    """Two bent 3-segment tubes apart in one shape, decomposed per piece with the automatic count and with
+    `n_parts` given (shared by area; it was one analysis of two graph components); the piece of every vertex."""
     p1, f1, _ = capsule_chain(3, per_length=16, n_around=12)
     p2, f2, _ = capsule_chain(3, length=0.8, per_length=12, n_around=12)  # fewer points: the smaller piece
     shape = Shape(np.vstack([p1, p2 + [0.0, GAP, 0.0]]), np.vstack([f1, f2 + len(p1)]))
     piece = np.repeat([0, 1], [len(p1), len(p2)])
-    decs = {"by piece": decompose(shape, n_modes=30), "one analysis": decompose(shape, n_parts=6, n_modes=30)}
-    assert len(decs["by piece"].pieces) == 2 and not decs["one analysis"].pieces
+    decs = {"automatic": decompose(shape, n_modes=30), "6 parts": decompose(shape, n_parts=6, n_modes=30)}
+    assert len(decs["automatic"].pieces) == len(decs["6 parts"].pieces) == 2 and decs["6 parts"].n_parts == 6
     return shape, piece, decs
 
 
-@pytest.fixture(params=["by piece", "one analysis"])
+@pytest.fixture(params=["automatic", "6 parts"])
 def rigged(request, two_pieces):
     shape, piece, decs = two_pieces
     dec = decs[request.param]

@@ -322,8 +322,7 @@ def decompose(shape, *, n_modes: int = 70, n_parts: int | None = None, initial_p
     limiter = threadpool_limits(limits=1, user_api="blas")
     try:
         prep, W, ops, H = _hessian_stage(shape, options, timings)
-        groups = _cloud_pieces(prep, W) if shape.faces is None else None
-        if groups is not None:
+        if shape.faces is None and (groups := _cloud_pieces(prep, W)) is not None:  # a cloud's separate pieces
             return _by_piece(shape, groups, options, t_start)
         log.info("modes: computing %d eigenmodes ...", n_modes)
         # the clustering's modes first, the others beside it (docs/DESIGN.md, "The modes in two solves")
