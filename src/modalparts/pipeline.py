@@ -26,6 +26,7 @@ from .analysis.neighborhood import KINDS, neighborhood
 from .analysis.rigid_fit import assigned_errors, fit_data, fit_parts, local_errors
 from .beside import Beside
 from .errors import InputError, check_int
+from .evaluation.metrics import face_areas
 from .result import Decomposition
 from .rigging.roots import limb_roots, root_bonds
 from .rigging.skeleton import Skeleton, skeleton
@@ -631,7 +632,7 @@ def _allotted(n_parts: int | None, shapes: list) -> list:
     and one per 8 points at most (a large plate of few vertices); None for each without a count."""
     if n_parts is None:
         return [None] * len(shapes)
-    size = np.array([_area(s) if s.faces is not None else len(s.points) for s in shapes], np.float64)
+    size = np.array([face_areas(s.points, s.faces).sum() if s.faces is not None else len(s.points) for s in shapes])
     cap = np.array([max(1, len(s.points) // 8) for s in shapes])
     ideal = n_parts * size / size.sum()
     k = np.clip(np.floor(ideal), 1, cap).astype(np.int64)
@@ -640,11 +641,6 @@ def _allotted(n_parts: int | None, shapes: list) -> list:
     while k.sum() > n_parts and (k > 1).any():
         k[np.argmin(np.where(k > 1, ideal - k, np.inf))] -= 1
     return [int(c) for c in k]
-
-
-def _area(shape: Shape) -> float:
-    tri = shape.points[shape.faces]
-    return float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
 
 
 def _faces_within(faces: np.ndarray, idx: np.ndarray, n: int) -> np.ndarray:

@@ -294,16 +294,13 @@ def _welded(points: np.ndarray, distance: float) -> tuple[np.ndarray, np.ndarray
     n_comp, comp = csgraph.connected_components(graph, directed=False)
     first = np.full(n_comp, n)
     np.minimum.at(first, comp, np.arange(n))
-    order = np.argsort(first)
-    rank = np.empty_like(order)
-    rank[order] = np.arange(n_comp)
-    return points[first[order]], rank[comp]
+    return _in_file_order(points, first, comp)
 
 
-def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
-    """The distinct points of `shape` (quantized at 1e-9 of the diagonal of its faces' vertices,
-    in the file order of their first occurrence) and each input vertex's index among them."""
-    points, scale = shape.points, _used_diagonal(shape)
+def _merge_duplicates(shape: Shape, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct points of `shape` (quantized at 1e-9 of `scale`, the diagonal of its faces'
+    vertices, :func:`_used_diagonal`) and each input vertex's index among them."""
+    points = shape.points
     if scale <= 0:
         raise InputError("degenerate geometry: all points coincide")
     keys = np.clip(np.round((points - points.min(0)) / (scale * 1e-9)), 0, 2.0**62).astype(np.int64)
@@ -314,10 +311,16 @@ def _merge_duplicates(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
     inverse = inverse.ravel()
     if not (keys == keys[first[inverse]]).all():
         _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    return _in_file_order(points, first, inverse.ravel())
+
+
+def _in_file_order(points: np.ndarray, first: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The groups of `points` (each point's `group`, each group's `first` point) numbered in the file
+    order of their first points: ``(their first points, each point's new group)``."""
     order = np.argsort(first)
     rank = np.empty_like(order)
     rank[order] = np.arange(len(order))
-    return points[first[order]], rank[inverse.ravel()]
+    return points[first[order]], rank[group]
 
 
 #: the weld of a triangle soup (no vertex in two faces), of the diagonal: about 16 float32 roundings
@@ -534,13 +537,14 @@ def _cleaned(shape: Shape):
     and for fewer than ``MIN_POINTS`` points) and the mesh's edges; computed once per shape and read-only."""
     hit = _CLEANED.get(shape)
     if hit is None:
-        upoints, merged = _merge_duplicates(shape)
+        scale = _used_diagonal(shape)
+        upoints, merged = _merge_duplicates(shape, scale)
         if shape.faces is not None and len(shape.faces) > 1 and np.bincount(merged[shape.faces].ravel()).max() < 2:
             # no vertex in two faces: a soup whose copies of a vertex an exporter rounded apart (float32)
-            upoints, merged = _welded(shape.points, SOUP_TOLERANCE * _used_diagonal(shape))
+            upoints, merged = _welded(shape.points, SOUP_TOLERANCE * scale)
         faces, n_bad, edges, counts = None, 0, None, None
         if shape.faces is not None and len(upoints) >= MIN_POINTS:
-            faces, n_bad = _clean_faces(upoints, merged[shape.faces], _used_diagonal(shape))
+            faces, n_bad = _clean_faces(upoints, merged[shape.faces], scale)
             edges, counts = mesh_edges(faces, return_counts=True)
         hit = (upoints, merged, faces, n_bad, edges, counts)
         for a in hit:
