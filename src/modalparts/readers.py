@@ -179,10 +179,8 @@ def _text_points_by_row(path: Path) -> np.ndarray:
             if not parts or parts[0].startswith(("#", "//")):
                 continue
             if len(parts) < 3:
-                if len(parts) == 1 and parts[0].isdigit():
-                    continue  # a .pts header with the point count, one per scan
-                if not rows and len(parts) == 1:
-                    continue  # a .pts header with the point count
+                if len(parts) == 1 and (parts[0].isdigit() or not rows):
+                    continue  # a .pts header with the point count (one per scan)
                 raise InputError(f"{path.name}, line {lineno}: expected x y z, got {line.strip()!r}")
             try:
                 if any("_" in v for v in parts[:3]):  # float() reads '1_0' as 10
