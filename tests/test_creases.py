@@ -17,7 +17,7 @@ from modalparts.segmentation.creases import (
     taubin_smooth,
 )
 from modalparts.segmentation.thickness import local_thickness
-from modalparts.shape import mesh_edges, vertex_normals
+from modalparts.shape import mesh_edges, spread_sample, vertex_normals
 
 from shapes import capsule_chain, lollipop
 
@@ -168,10 +168,16 @@ def test_decompose_snaps_by_default():
     assert "creases" in on.timings and "creases" not in off.timings
     assert rand_distance(on.labels, truth) <= rand_distance(off.labels, truth) + 0.005
     assert rand_distance(on.labels, truth) < 0.03
-    # a point cloud takes the same path through estimated normals
-    cloud = decompose(Shape(p), n_parts=3, hierarchy=False, rigging=False)
-    # 0.060 measured (0.054 without creases: a cloud's unoriented thickness is coarser than a mesh's)
-    assert "creases" in cloud.timings and rand_distance(cloud.labels, truth) < 0.07
+    # a point cloud takes the same path through estimated normals: an even sample of the surface (the
+    # chain's own vertices are rings, a line scan that is thinned; 0.186 at 3 parts)
+    dense = trimesh.sample.sample_surface(trimesh.Trimesh(p, f, process=False), 20000, seed=0)[0]
+    q = np.asarray(dense)[spread_sample(dense, len(p))]
+    cloud = decompose(Shape(q), n_parts=3, hierarchy=False, rigging=False)
+    plain = decompose(Shape(q), n_parts=3, hierarchy=False, rigging=False, creases=False)
+    near = truth[cKDTree(p).query(q)[1]]
+    # 0.014 measured, 0.054 without creases
+    assert "creases" in cloud.timings and rand_distance(cloud.labels, near) < 0.03
+    assert rand_distance(cloud.labels, near) <= rand_distance(plain.labels, near) + 0.005
 
 
 def test_creases_keep_every_part_and_are_deterministic():

@@ -379,6 +379,15 @@ def test_stray_points_of_a_cloud_leave_its_parts_alone():
     np.testing.assert_array_equal(dirty.labels[len(p):], dirty.labels[nearest])
 
 
+def test_a_line_scan_gets_the_parts_of_its_shape():
+    """A bent tube scanned as rings 10 times farther apart than the points along each: 27 parts, a ring
+    each, before the scan was thinned along its lines; its two segments now."""
+    p, _, truth = capsule_chain(2, per_length=8, n_around=160, joint_width=0.2, neck=0.5, bend=50)
+    r = decompose(Shape(p), creases=False, rigging=False)
+    assert any("line scan" in note for note in r.prepared.notes)
+    assert r.n_parts == 2 and agreement(r.labels, truth) >= 0.95
+
+
 def test_a_mirror_image_and_a_mirror_symmetric_shape():
     """The mirror image gets the same parts, and a shape that is its own mirror image
     gets parts that map onto each other under the mirror."""

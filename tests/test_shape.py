@@ -3,7 +3,7 @@ import pytest
 import trimesh
 
 from modalparts import InputError, Shape, load, prepare
-from modalparts.shape import outward
+from modalparts.shape import line_spacing, outward
 
 from shapes import capsule_chain
 
@@ -214,6 +214,28 @@ def test_fans_of_slivers_are_analysed_as_a_sample_of_the_surface():
     assert side.mean() > 0.8  # by area: the side holds most of the surface, and no vertex but on the caps
     for regular in (trimesh.creation.cylinder(radius=0.3, height=1, sections=64), trimesh.creation.icosphere(3)):
         assert prepare(Shape(regular.vertices, regular.faces)).faces is not None
+
+
+def test_a_line_scan_is_thinned_along_its_lines():
+    # rings of a tube 16 times closer along each ring than across the rings (a line scanner's profiles):
+    # a ball of a dozen points holds one ring, so each ring was a piece and a part of its own
+    a = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    rings = np.concatenate([np.column_stack([np.full(200, x), 0.4 * np.cos(a), 0.4 * np.sin(a)])
+                            for x in np.linspace(0, 6, 30)])
+    ball, across = line_spacing(rings)
+    assert across > 3 * ball
+    prep = prepare(Shape(rings))
+    assert prep.subsampled and any("line scan" in n for n in prep.notes)
+    assert 300 <= len(prep.points) <= 1500
+    ball, across = line_spacing(prep.points)
+    assert across < ball  # the ball reaches across the lines
+    assert np.linalg.norm(prep.points[prep.vertex_map] - rings, axis=1).max() < 0.25
+    # even samples are left as they are: random points of a sphere, a mesh's vertices
+    x = np.random.default_rng(0).normal(size=(3000, 3))
+    x /= np.linalg.norm(x, axis=1)[:, None]
+    assert len(prepare(Shape(x)).points) == 3000
+    p, f, _ = capsule_chain(2)  # its rings are closer than its points around them: a mesh is not thinned
+    assert len(prepare(Shape(p, f)).points) == len(p)
 
 
 def test_a_soup_rounded_apart_is_welded():

@@ -31,6 +31,7 @@ __all__ = [
     "nearest_seed",
     "least_per_label",
     "spread_sample",
+    "line_spacing",
     "prepare",
     "pieces",
     "outward",
@@ -495,6 +496,12 @@ def prepare(shape: Shape, *, max_points: int = 5000, min_component: float = 0.01
                                                      edges=edges[0] if faces is not None and keep.all() else None)
         notes.append(f"analysed on a subsample of {len(apoints)} of {len(kept_idx)} points")
         new_of_merged[kept_idx] = cell
+    if afaces is None and (thinned := _along_lines(apoints)) is not None:
+        notes.append(f"a line scan (its points far closer along lines than across them): analysed on "
+                     f"{len(thinned[0])} of {len(apoints)} points, thinned along the lines")
+        apoints, cell = thinned
+        new_of_merged = np.where(new_of_merged >= 0, cell[np.maximum(new_of_merged, 0)], -1)
+        subsampled = True
     vertex_map = _to_nearest(new_of_merged, upoints, apoints)[merged_of_input]
     _CLEANED.pop(shape, None)  # the last that needs it
     return Prepared(apoints, afaces, vertex_map, subsampled, notes, boundary)
@@ -737,6 +744,50 @@ def least_per_label(labels: np.ndarray, values: np.ndarray) -> np.ndarray:
         np.minimum.at(start, lab, np.arange(len(idx)))
         first[none] = start[none]
     return idx[first[present]]
+
+
+#: a cloud's ball must reach this far beyond the spacing across its lines (an even sample of a surface: psb-wide's
+#: vertices, spread to 5000, reach 1.75 times at least; a line scan's rings 16 times closer along than across 0.4)
+REACH = 1.5
+
+
+def line_spacing(points: np.ndarray, k: int = 32) -> tuple[float, float]:
+    """``(ball, across)``: the default ball radius of a cloud's graph (1.25 x the median distance to the
+    8th nearest point, :func:`analysis.neighborhood.default_radius`) and the median distance from each
+    point to its nearest point across its line (more than 60 degrees off the main direction of its 8
+    nearest). On an even sample of a surface the ball is about twice as wide; a line scan (rings or
+    profiles, as line scanners and slice stacks write) has its points so much closer along its lines
+    that a ball holds one line. Where no point across is among the `k` nearest, the `k`-th nearest's
+    distance stands for it (a bound)."""
+    k = min(k, len(points) - 1)
+    d, nn = cKDTree(points).query(points, k=k + 1)
+    d, off = d[:, 1:], points[nn[:, 1:]] - points[:, None, :]
+    main = np.linalg.eigh(np.einsum("nki,nkj->nij", off[:, :8], off[:, :8]))[1][:, :, -1]
+    cos = np.abs(np.einsum("nki,ni->nk", off, main)) / np.maximum(d, np.finfo(float).tiny)
+    across = cos < 0.5
+    first = np.argmax(across, axis=1)
+    gap = np.where(across.any(axis=1), d[np.arange(len(d)), first], d[:, -1])
+    return 1.25 * float(np.median(d[:, min(7, k - 1)])), float(np.median(gap))
+
+
+def _along_lines(points: np.ndarray):
+    """A line scan whose ball cannot reach across its lines (:func:`line_spacing`), thinned along them
+    to a voxel sample of cells 0.75 of the spacing across (``(points, cell)`` as
+    :func:`_voxel_subsample`), or None when the ball reaches. Else each line is a piece of the graph
+    and a part of its own."""
+    if len(points) <= 2 * MIN_POINTS:
+        return None
+    thinned = None
+    for _ in range(8):  # a gap beyond the k nearest is found in steps
+        ball, across = line_spacing(points if thinned is None else thinned[0])
+        if not REACH * across > ball:
+            break
+        frame = canonical_frame(points)
+        target = len(np.unique(_cell_keys(np.floor((frame - frame.min(0)) / (0.75 * across)).astype(np.int64))))
+        if target <= 2 * MIN_POINTS:
+            break
+        thinned = _voxel_subsample(points, target)
+    return thinned
 
 
 def spread_sample(points: np.ndarray, target: int) -> np.ndarray:
