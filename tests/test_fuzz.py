@@ -25,7 +25,7 @@ SEEDS = {"test_truncated": 45, "test_nonfinite": 30, "test_scale": 16, "test_tin
          "test_many_faces_few_vertices": 3, "test_random_bytes_after_a_header": 90, "test_gltf_fields": 60,
          "test_empty_file": 10, "test_folder_of_odd_inputs": 6, "test_unwritable_output": 4, "test_earlier_result": 8,
          "test_files_that_no_result_wrote_are_kept": 3, "test_separate_objects": 8, "test_fans_of_slivers": 3,
-         "test_one_far_point": 8}
+         "test_one_far_point": 8, "test_line_scan": 4}
 SLOW = 10
 
 
@@ -277,6 +277,22 @@ def test_one_far_point(tmp_path, capfd, seed):
     cloud = seed % 2 == 1
     path = _mesh_file(tmp_path, rng, np.vstack([p, far]), None if cloud else f, CLOUD if cloud else MESH)
     _check(path, tmp_path / "out", capfd, expect=(0,))
+
+
+def test_line_scan(tmp_path, capfd, seed):
+    """A bent tube scanned as rings, 2 to 20 times closer along each ring than across the rings (a line
+    scanner's profiles, a slice stack): each ring was a piece and a part (30 rings, 30 parts)."""
+    rng = _rng("lines", seed)
+    n_around = int(rng.integers(40, 200))
+    p, _, _ = capsule_chain(int(rng.integers(1, 3)), per_length=int(rng.integers(10, 17)), n_around=n_around,
+                            joint_width=0.2, neck=0.5)
+    n_rings = len(p) // n_around
+    p = p @ np.linalg.qr(rng.normal(size=(3, 3)))[0]  # lines in any direction
+    _check(_mesh_file(tmp_path, rng, p, None, CLOUD), tmp_path / "out", capfd, "--modes", "10", options=[],
+           expect=(0,))
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    # not a part per ring: 10-36 parts of 17-49 rings before (rings 8 to a length of 4 radii: 9 and 13 parts of 19)
+    assert summary["n_parts"] <= n_rings / 3, (summary["n_parts"], n_rings)
 
 
 def test_many_faces_few_vertices(tmp_path, capfd, seed):
