@@ -513,6 +513,18 @@ def test_complex_coordinates_are_said(tmp_path):
         load(tmp_path / "c.npy")
 
 
+def test_npy_columns_beyond_xyz_are_dropped(tmp_path):
+    # a LiDAR array (x y z intensity) or points with normals: the first three columns, as in a text cloud;
+    # a transposed (3, N) array is refused, not guessed
+    p = np.random.default_rng(0).normal(size=(200, 3))
+    for extra in (1, 3):
+        np.save(tmp_path / f"k{extra}.npy", np.column_stack([p, np.ones((200, extra))]).astype(np.float32))
+        np.testing.assert_allclose(load(tmp_path / f"k{extra}.npy").points, p, rtol=1e-6)
+    np.save(tmp_path / "t.npy", p.T.copy())
+    with pytest.raises(InputError, match=r"shape \(N, 3\)"):
+        load(tmp_path / "t.npy")
+
+
 def _save_glb(g, blob, path):
     g.set_binary_blob(blob)
     g.save_binary(str(path))

@@ -42,7 +42,7 @@ def read(path: Path):
     instances, Draco-compressed meshes with DracoPy; other required extensions
     that may change the geometry, meshopt among them, are refused). Point
     clouds: PLY without faces, XYZ / PTS / TXT text (the first three columns
-    of each row), NPY ``(N, 3)``.
+    of each row), NPY ``(N, 3)`` (the first three columns of ``(N, K)``).
 
     Parameters
     ----------
@@ -113,6 +113,8 @@ def _read(path: Path, suffix: str):
         array = np.load(path, allow_pickle=False)
         if np.iscomplexobj(array):
             raise InputError(f"{path.name} holds complex numbers, not coordinates")
+        if array.ndim == 2 and 3 < array.shape[1] < array.shape[0]:  # x y z and more (intensity, normals)
+            array = array[:, :3]
         return array, None, None
     if suffix in (".xyz", ".pts", ".txt", ".csv"):
         return _load_text_points(path), None, None
