@@ -17,6 +17,8 @@ from modalparts import InputError, Shape, load
 from modalparts.cli import main
 from modalparts.export.seg import polygon_labels
 
+from shapes import limb_star
+
 # --- glTF helpers --------------------------------------------------------------------------------------------
 
 
@@ -140,6 +142,44 @@ def test_draco_glb_is_decoded(tmp_path):
     assert len(s.points) == len(ball.vertices) and len(s.faces) == len(ball.faces)
     # Draco quantizes the positions (14 bits over the box here)
     np.testing.assert_allclose(np.sort(s.points, axis=0), np.sort(ball.vertices, axis=0), atol=2e-3)
+
+
+# --- LiDAR: LAS and LAZ ---------------------------------------------------------------------------------------
+
+
+def _las(path, points):
+    laspy = pytest.importorskip("laspy")
+    header = laspy.LasHeader(point_format=3, version="1.2")
+    header.offsets, header.scales = points.min(axis=0), [1e-4] * 3
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = points.T
+    las.write(path)
+    return path
+
+
+def test_las_and_laz_scans_are_read(tmp_path):
+    # a scan at map coordinates (metres, UTM), stored as scaled integers; LAZ compressed with lazrs
+    p, _ = limb_star(4)
+    p = 10 * p + [500000.0, 4200000.0, 100.0]
+    for suffix in (".las", ".laz"):
+        if suffix == ".laz":
+            pytest.importorskip("lazrs")
+        s = load(_las(tmp_path / f"scan{suffix}", p))
+        assert s.faces is None and np.abs(s.points - p).max() <= 1e-4
+        np.testing.assert_array_equal(s.up, [0.0, 0.0, 1.0])  # LAS is z-up
+    assert main(["-q", "decompose", str(tmp_path / "scan.las"), "-o", str(tmp_path / "out"), "--no-rig"]) == 0
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["n_parts"] == 5  # the body and 4 limbs
+
+
+def test_las_without_laspy_or_cut_short_is_one_line(tmp_path, monkeypatch, capsys):
+    path = _las(tmp_path / "scan.las", limb_star(4)[0])
+    (tmp_path / "cut.las").write_bytes(path.read_bytes()[:5000])
+    assert main(["-q", "decompose", str(tmp_path / "cut.las"), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot read cut.las" in err[0]
+    monkeypatch.setitem(sys.modules, "laspy", None)  # import laspy raises ImportError
+    with pytest.raises(InputError, match=r"needs laspy \(pip install 'modalparts\[las\]'\)"):
+        load(path)
 
 
 def test_repeated_trimesh_warnings_come_once(caplog):

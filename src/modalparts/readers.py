@@ -29,7 +29,7 @@ __all__ = ["read", "up_axis", "MESH_FORMATS", "POINT_FORMATS"]
 log = logging.getLogger(__name__)
 
 MESH_FORMATS = (".obj", ".off", ".ply", ".stl", ".gltf", ".glb")
-POINT_FORMATS = (".ply", ".xyz", ".pts", ".txt", ".csv", ".npy")
+POINT_FORMATS = (".ply", ".xyz", ".pts", ".txt", ".csv", ".npy", ".las", ".laz")
 
 
 def read(path: Path):
@@ -42,7 +42,9 @@ def read(path: Path):
     instances, Draco-compressed meshes with DracoPy; other required extensions
     that may change the geometry, meshopt among them, are refused). Point
     clouds: PLY without faces, XYZ / PTS / TXT text (the first three columns
-    of each row), NPY ``(N, 3)`` (the first three columns of ``(N, K)``).
+    of each row), NPY ``(N, 3)`` (the first three columns of ``(N, K)``),
+    LAS / LAZ (a LiDAR scan's points, scaled and offset, with laspy; LAZ also
+    with lazrs).
 
     Parameters
     ----------
@@ -91,7 +93,7 @@ def read(path: Path):
 
 #: the up axis of the formats that define one: glTF 2.0's is +Y ("glTF defines +Y as up"); OBJ, OFF,
 #: PLY and STL have no standard one (files of each are Y-up and Z-up alike) and none is guessed
-UP_AXES = {".gltf": (0.0, 1.0, 0.0), ".glb": (0.0, 1.0, 0.0)}
+UP_AXES = {".gltf": (0.0, 1.0, 0.0), ".glb": (0.0, 1.0, 0.0), ".las": (0.0, 0.0, 1.0), ".laz": (0.0, 0.0, 1.0)}
 
 
 def up_axis(path) -> np.ndarray | None:
@@ -118,9 +120,31 @@ def _read(path: Path, suffix: str):
         return array, None, None
     if suffix in (".xyz", ".pts", ".txt", ".csv"):
         return _load_text_points(path), None, None
+    if suffix in (".las", ".laz"):
+        return _load_las(path), None, None
     if suffix in _READERS:
         return _READERS[suffix](path)
     return (*_load_trimesh(path, suffix), None)
+
+
+def _load_las(path: Path) -> np.ndarray:
+    """The points of a LAS or LAZ file (ASPRS LiDAR), in its coordinates (scale and offset applied),
+    read with laspy; a LAZ file's compression needs one of laspy's backends (lazrs)."""
+    try:
+        import laspy
+    except ImportError:
+        raise InputError(f"reading {path.name} needs laspy (pip install 'modalparts[las]')") from None
+    try:
+        with laspy.open(path) as reader:
+            las = reader.read()
+    except laspy.errors.LaspyException as exc:
+        if "LazBackend" in str(exc) or "decompress" in str(exc):
+            raise InputError(f"{path.name} is LAZ-compressed: reading it needs lazrs "
+                             "(pip install 'modalparts[las]')") from None
+        raise InputError(f"cannot read {path.name}: {exc}") from None
+    except (OSError, ValueError, EOFError) as exc:
+        raise InputError(f"cannot read {path.name}: {exc}") from None
+    return np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]).astype(np.float64)
 
 
 def _load_text_points(path: Path) -> np.ndarray:
