@@ -11,6 +11,7 @@ import warnings
 import zlib
 
 import numpy as np
+import pytest
 import trimesh
 from threadpoolctl import threadpool_limits
 
@@ -25,7 +26,7 @@ SEEDS = {"test_truncated": 45, "test_nonfinite": 30, "test_scale": 16, "test_tin
          "test_many_faces_few_vertices": 3, "test_random_bytes_after_a_header": 90, "test_gltf_fields": 60,
          "test_empty_file": 10, "test_folder_of_odd_inputs": 6, "test_unwritable_output": 4, "test_earlier_result": 8,
          "test_files_that_no_result_wrote_are_kept": 3, "test_separate_objects": 8, "test_fans_of_slivers": 3,
-         "test_one_far_point": 8, "test_line_scan": 4}
+         "test_one_far_point": 8, "test_line_scan": 4, "test_las_damaged": 20}
 SLOW = 10
 
 
@@ -151,6 +152,31 @@ def test_truncated(tmp_path, capfd, seed):
     path = _mesh_file(tmp_path, rng, *_base(rng), formats=["binary.ply", "be.ply", "stl", "glb"])
     data = path.read_bytes()
     path.write_bytes(data[: int(rng.integers(0, len(data)))])
+    _check(path, tmp_path / "out", capfd)
+
+
+def test_las_damaged(tmp_path, capfd, seed):
+    """A LAS or LAZ scan cut anywhere, or with random bytes over a stretch of it (its header's counts among
+    them: a count of 4e9 records had laspy read for ever, one of 1e8 points allocate 21 GB)."""
+    laspy = pytest.importorskip("laspy")
+    rng = _rng("las", seed)
+    p, _ = _base(rng)
+    version = "1.4" if seed % 3 == 0 else "1.2"
+    header = laspy.LasHeader(point_format=int(rng.choice([0, 3, 6] if version == "1.4" else [0, 3])), version=version)
+    header.offsets, header.scales = p.min(axis=0), [1e-5] * 3
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = p.T
+    suffix = ".laz" if seed % 2 == 1 and laspy.LazBackend.detect_available() else ".las"
+    path = tmp_path / f"in{suffix}"
+    las.write(path)
+    data = bytearray(path.read_bytes())
+    if rng.random() < 0.5:
+        data = data[: int(rng.integers(0, len(data)))]
+    else:
+        start = int(rng.integers(0, min(len(data), 400)))
+        stop = min(len(data), start + int(rng.integers(1, 40)))
+        data[start:stop] = rng.integers(0, 256, stop - start, dtype=np.uint8).tobytes()
+    path.write_bytes(bytes(data))
     _check(path, tmp_path / "out", capfd)
 
 

@@ -134,17 +134,46 @@ def _load_las(path: Path) -> np.ndarray:
         import laspy
     except ImportError:
         raise InputError(f"reading {path.name} needs laspy (pip install 'modalparts[las]')") from None
+    _check_las_header(path)
+    # lazrs on one thread: its parallel decoder aborts the process on a damaged file (a Rust panic)
+    backend = laspy.LazBackend.Lazrs if laspy.LazBackend.Lazrs.is_available() else None
     try:
-        with laspy.open(path) as reader:
+        with laspy.open(path, laz_backend=backend) as reader:
             las = reader.read()
     except laspy.errors.LaspyException as exc:
         if "LazBackend" in str(exc) or "decompress" in str(exc):
             raise InputError(f"{path.name} is LAZ-compressed: reading it needs lazrs "
                              "(pip install 'modalparts[las]')") from None
         raise InputError(f"cannot read {path.name}: {exc}") from None
-    except (OSError, ValueError, EOFError) as exc:
-        raise InputError(f"cannot read {path.name}: {exc}") from None
+    except (KeyboardInterrupt, SystemExit, InputError):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - a decoder's panic is a BaseException (pyo3)
+        raise InputError(f"cannot read {path.name}: {type(exc).__name__}: {exc}") from None
     return np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]).astype(np.float64)
+
+
+#: a LAZ file holds at most this many times its size in points (LASzip compresses 5-20 times)
+LAZ_RATIO = 100
+
+
+def _check_las_header(path: Path) -> None:
+    """Refuse a LAS/LAZ public header whose counts the file cannot hold, before laspy reads it: laspy
+    reads as many VLRs as the header counts (a damaged count of 4e9 never ends) and allocates its point
+    count (21 GB for a file of 400 bytes). The fields are those of LAS 1.0-1.4 (ASPRS)."""
+    with open(path, "rb") as fh:
+        head = fh.read(375)
+    size = path.stat().st_size
+    if len(head) < 227 or head[:4] != b"LASF":
+        return  # laspy says what is wrong
+    header_size, offset, n_vlrs = struct.unpack_from("<HII", head, 94)
+    point_format, record = struct.unpack_from("<BH", head, 104)
+    n = struct.unpack_from("<I", head, 107)[0]
+    if head[24:26] == b"\x01\x04" and header_size >= 255 and len(head) >= 255:
+        n = max(n, struct.unpack_from("<Q", head, 247)[0])
+    room = (size - offset) * (LAZ_RATIO if point_format & 0xC0 else 1)
+    if not header_size <= offset <= size or n_vlrs * 54 > offset - header_size or n * record > room:
+        raise InputError(f"cannot read {path.name}: its header counts {n} points and {n_vlrs} records "
+                         f"of variable length, more than its {size} bytes hold")
 
 
 def _load_text_points(path: Path) -> np.ndarray:
