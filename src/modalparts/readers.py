@@ -167,12 +167,15 @@ def _check_las_header(path: Path) -> None:
         return  # laspy says what is wrong
     header_size, offset, n_vlrs = struct.unpack_from("<HII", head, 94)
     point_format, record = struct.unpack_from("<BH", head, 104)
-    n = struct.unpack_from("<I", head, 107)[0]
-    if head[24:26] == b"\x01\x04" and header_size >= 255 and len(head) >= 255:
-        n = max(n, struct.unpack_from("<Q", head, 247)[0])
+    n, (evlr_start, n_evlrs) = struct.unpack_from("<I", head, 107)[0], (size, 0)
+    if head[24:26] == b"\x01\x04" and header_size >= 255 and len(head) >= 255:  # 1.4: 64-bit counts, EVLRs
+        evlr_start, n_evlrs, n64 = struct.unpack_from("<QIQ", head, 235)
+        n = max(n, n64)
     room = (size - offset) * (LAZ_RATIO if point_format & 0xC0 else 1)
-    if not header_size <= offset <= size or n_vlrs * 54 > offset - header_size or n * record > room:
-        raise InputError(f"cannot read {path.name}: its header counts {n} points and {n_vlrs} records "
+    n_records = n_vlrs + n_evlrs
+    if (not header_size <= offset <= size or n_vlrs * 54 > offset - header_size or n * record > room
+            or (n_evlrs and not 0 <= size - evlr_start >= n_evlrs * 60)):
+        raise InputError(f"cannot read {path.name}: its header counts {n} points and {n_records} records "
                          f"of variable length, more than its {size} bytes hold")
 
 

@@ -746,6 +746,9 @@ def least_per_label(labels: np.ndarray, values: np.ndarray) -> np.ndarray:
     return idx[first[present]]
 
 
+#: a cloud's graph joins the points within BALL x the median distance to the 8th nearest point
+#: (:func:`analysis.neighborhood.default_radius`)
+BALL = 1.25
 #: a cloud's ball must reach this far beyond the spacing across its lines (an even sample of a surface: psb-wide's
 #: vertices, spread to 5000, reach 1.75 times at least; a line scan's rings 16 times closer along than across 0.4)
 REACH = 1.5
@@ -767,7 +770,7 @@ def line_spacing(points: np.ndarray, k: int = 32) -> tuple[float, float]:
     across = cos < 0.5
     first = np.argmax(across, axis=1)
     gap = np.where(across.any(axis=1), d[np.arange(len(d)), first], d[:, -1])
-    return 1.25 * float(np.median(d[:, min(7, k - 1)])), float(np.median(gap))
+    return BALL * float(np.median(d[:, min(7, k - 1)])), float(np.median(gap))
 
 
 def _along_lines(points: np.ndarray):
@@ -777,13 +780,13 @@ def _along_lines(points: np.ndarray):
     and a part of its own."""
     if len(points) <= 2 * MIN_POINTS:
         return None
-    thinned = None
+    thinned, frame = None, canonical_frame(points)
+    frame = frame - frame.min(0)
     for _ in range(8):  # a gap beyond the k nearest is found in steps
         ball, across = line_spacing(points if thinned is None else thinned[0])
         if not REACH * across > ball:
             break
-        frame = canonical_frame(points)
-        target = len(np.unique(_cell_keys(np.floor((frame - frame.min(0)) / (0.75 * across)).astype(np.int64))))
+        target = len(np.unique(_cell_keys(np.floor(frame / (0.75 * across)).astype(np.int64))))
         if target <= 2 * MIN_POINTS:
             break
         thinned = _voxel_subsample(points, target)

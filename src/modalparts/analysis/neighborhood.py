@@ -12,7 +12,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from ..errors import InputError, check_int
-from ..shape import mesh_edges
+from ..shape import BALL, mesh_edges
 
 __all__ = ["neighborhood", "graph_weights", "default_radius", "KINDS"]
 
@@ -23,7 +23,7 @@ def default_radius(points: np.ndarray) -> float:
     """The default ball radius: 1.25 x the median distance to the 8th nearest
     point, about a dozen neighbours on an evenly sampled surface."""
     d, _ = cKDTree(points).query(points, k=min(9, len(points)))
-    return 1.25 * float(np.median(d[:, -1]))
+    return BALL * float(np.median(d[:, -1]))
 
 
 def neighborhood(
