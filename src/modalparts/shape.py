@@ -359,7 +359,7 @@ def pieces(shape: Shape, *, min_component: float = 0.01) -> list[np.ndarray]:
     every = [np.arange(len(shape.points))]
     if shape.faces is None:
         return every
-    upoints, merged, faces, _, edges, _ = _cleaned(shape)
+    upoints, merged, faces, _, edges, _, _ = _cleaned(shape)
     if faces is None or len(faces) == 0:
         return every
     n_comp, comp = _components(len(upoints), edges)
@@ -391,7 +391,7 @@ def outward(shape: Shape) -> Shape:
     an STL's triangles)."""
     if shape.faces is None:
         return shape
-    upoints, merged, faces, _, edges, _ = _cleaned(shape)
+    upoints, merged, faces, _, edges, _, scale = _cleaned(shape)
     if faces is None or not len(faces):
         return shape
     f = merged[shape.faces]
@@ -402,7 +402,7 @@ def outward(shape: Shape) -> Shape:
     local = upoints - (centre / np.bincount(comp, minlength=n_comp)[:, None])[comp]
     fc = comp[f[:, 0]]
     volume = np.bincount(fc, np.einsum("ij,ij->i", local[f[:, 0]], np.cross(local[f[:, 1]], local[f[:, 2]])), n_comp)
-    turn ^= (volume < -6e-9 * _used_diagonal(shape) ** 3)[fc]
+    turn ^= (volume < -6e-9 * scale ** 3)[fc]
     if not turn.any():
         return shape
     out = shape.faces.copy()
@@ -521,7 +521,7 @@ def _clean(shape: Shape, notes: list):
     edges : ((E, 2) int64, (E,) int64) or None
         Their edges and how many faces hold each (:func:`mesh_edges`).
     """
-    upoints, merged_of_input, faces, n_bad, edges, counts = _cleaned(shape)
+    upoints, merged_of_input, faces, n_bad, edges, counts, _ = _cleaned(shape)
     if len(upoints) < len(shape.points):
         notes.append(f"merged {len(shape.points) - len(upoints)} duplicate vertices")
     if len(upoints) < MIN_POINTS:
@@ -539,9 +539,10 @@ _CLEANED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _cleaned(shape: Shape):
-    """``(points, merged_of_input, faces, n_bad, edges, edge_counts)`` of `shape`: duplicates merged
+    """``(points, merged_of_input, faces, n_bad, edges, edge_counts, scale)`` of `shape`: duplicates merged
     (:func:`_merge_duplicates`), degenerate faces dropped (`n_bad` of them; `faces` None for a cloud,
-    and for fewer than ``MIN_POINTS`` points) and the mesh's edges; computed once per shape and read-only."""
+    and for fewer than ``MIN_POINTS`` points), the mesh's edges and the cleanup's scale (:func:`_used_diagonal`);
+    computed once per shape and read-only."""
     hit = _CLEANED.get(shape)
     if hit is None:
         scale = _used_diagonal(shape)
@@ -553,7 +554,7 @@ def _cleaned(shape: Shape):
         if shape.faces is not None and len(upoints) >= MIN_POINTS:
             faces, n_bad = _clean_faces(upoints, merged[shape.faces], scale)
             edges, counts = mesh_edges(faces, return_counts=True)
-        hit = (upoints, merged, faces, n_bad, edges, counts)
+        hit = (upoints, merged, faces, n_bad, edges, counts, scale)
         for a in hit:
             if isinstance(a, np.ndarray):
                 a.flags.writeable = False
@@ -755,7 +756,7 @@ REACH = 1.5
 
 
 def line_spacing(points: np.ndarray, k: int = 32) -> tuple[float, float]:
-    """``(ball, across)``: the default ball radius of a cloud's graph (1.25 x the median distance to the
+    """``(ball, across)``: the default ball radius of a cloud's graph (`BALL` x the median distance to the
     8th nearest point, :func:`analysis.neighborhood.default_radius`) and the median distance from each
     point to its nearest point across its line (more than 60 degrees off the main direction of its 8
     nearest). On an even sample of a surface the ball is about twice as wide; a line scan (rings or
